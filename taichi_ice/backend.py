@@ -1,0 +1,72 @@
+"""The one place that calls ``ti.init``.
+
+The backend (``cpu``, ``vulkan``, ``cuda``, ``metal``) and the float precision are chosen
+once per process by the caller -- the CLI's ``--arch``, :func:`taichi_ice.run`'s ``arch``
+or :func:`init` -- never at import time.  Taichi cannot switch backend inside a process,
+so a second :func:`init` with other settings is an error.
+"""
+from __future__ import annotations
+
+import taichi as ti
+
+ARCHS = ("cpu", "vulkan", "cuda", "metal")
+FP = ("f32", "f64")
+
+_state: dict = {}
+
+
+class BackendError(RuntimeError):
+    """The requested backend cannot be used in this process."""
+
+
+def default_fp(arch: str) -> str:
+    """f64 on the CPU (tests, exact conservation), f32 on GPU backends (speed; Metal has
+    no f64)."""
+    return "f64" if arch == "cpu" else "f32"
+
+
+def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -> dict:
+    """Initialise Taichi once; later calls with the same settings are no-ops.
+
+    Parameters
+    ----------
+    arch : one of :data:`ARCHS`.
+    fp : ``"f32"`` or ``"f64"``; default :func:`default_fp`.
+    threads : CPU threads (cpu backend only); default all cores.
+    """
+    if arch not in ARCHS:
+        raise BackendError(f"unknown arch '{arch}'; allowed: {', '.join(ARCHS)}")
+    fp = fp or default_fp(arch)
+    if fp not in FP:
+        raise BackendError(f"unknown fp '{fp}'; allowed: {', '.join(FP)}")
+    if arch == "metal" and fp == "f64":
+        raise BackendError("arch 'metal' has no f64; allowed: fp f32")
+    wanted = {"arch": arch, "fp": fp}
+    if _state:
+        if {k: _state[k] for k in wanted} != wanted:
+            raise BackendError(f"Taichi already runs on {_state['arch']}/{_state['fp']} in this "
+                               f"process; cannot switch to {arch}/{fp}")
+        return dict(_state)
+    kwargs = dict(arch=getattr(ti, arch), default_fp=ti.f64 if fp == "f64" else ti.f32,
+                  default_ip=ti.i32, log_level=ti.WARN, offline_cache=True)
+    if threads and arch == "cpu":
+        kwargs["cpu_max_num_threads"] = int(threads)
+    ti.init(**kwargs)
+    got = ti.lang.impl.current_cfg().arch
+    if got != getattr(ti, arch):
+        ti.reset()
+        raise BackendError(f"arch '{arch}' is not available on this machine (Taichi fell back "
+                           f"to {got.name}); allowed here: cpu")
+    _state.update(wanted, threads=threads)
+    return dict(_state)
+
+
+def current() -> dict:
+    """The settings of :func:`init`; empty before it was called."""
+    return dict(_state)
+
+
+def require() -> dict:
+    if not _state:
+        raise BackendError("taichi_ice.init(arch=...) must be called before building a model")
+    return dict(_state)

@@ -1,0 +1,295 @@
+"""Case files: the schema (names, units, ranges), TOML loading and ``--set`` overrides.
+
+A case is a TOML file of tables (``[domain]``, ``[grid]``, ...).  Every key a case may use
+is declared once in :data:`SCHEMA` with its type, default, unit and allowed range; loading
+fills the defaults, rejects unknown keys and checks every value, so that a bad case fails
+with one line naming the file, the key and what is allowed before any work starts.
+Nothing in a case file is executed: it is parsed with :mod:`tomllib` and checked here.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A case that cannot be run; the message is one line for the user."""
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: type                  # float, int, bool or str
+    default: Any
+    unit: str = ""
+    lo: float | None = None     # bounds (inclusive unless open_lo / open_hi)
+    hi: float | None = None
+    open_lo: bool = False
+    open_hi: bool = False
+    choices: tuple = ()
+    doc: str = ""
+
+    def allowed(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is str:
+            return "a string"
+        parts = []
+        if self.lo is not None:
+            parts.append(("> " if self.open_lo else ">= ") + f"{self.lo:g}")
+        if self.hi is not None:
+            parts.append(("< " if self.open_hi else "<= ") + f"{self.hi:g}")
+        kind = "an integer" if self.kind is int else "a number"
+        rng = (" " + " and ".join(parts)) if parts else ""
+        unit = f" ({self.unit})" if self.unit else ""
+        return f"{kind}{rng}{unit}"
+
+
+def _pos(unit, default, doc, hi=None):
+    return Key(float, default, unit, lo=0.0, open_lo=True, hi=hi, doc=doc)
+
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "case": {
+        "name": Key(str, "", doc="run name; default: the case file's stem"),
+        "description": Key(str, "", doc="free text, copied into the output"),
+    },
+    "domain": {
+        "length_x": _pos("m", 20000.0, "basin length in x (west-east)"),
+        "length_y": _pos("m", 20000.0, "basin length in y (south-north)"),
+    },
+    "grid": {
+        "dx": _pos("m", 400.0, "cell size in x; must divide domain.length_x"),
+        "dy": _pos("m", 400.0, "cell size in y; must divide domain.length_y"),
+    },
+    "particles": {
+        "per_cell": Key(int, 2, "", lo=1, hi=16, doc="n for n x n particles per cell"),
+        "smoothing_factor": Key(float, 1.0, "", lo=0.5, hi=3.0,
+                                doc="initial SPH smoothing length l0 in particle spacings"),
+        "smoothing_min": Key(float, 0.5, "", lo=0.05, hi=1.0,
+                             doc="lower bound of l / l0 (Eq. 18 kept from collapsing)"),
+        "smoothing_max": Key(float, 2.0, "", lo=1.0, hi=10.0, doc="upper bound of l / l0"),
+    },
+    "time": {
+        "dt": _pos("s", 9.0, "time step (two half-steps of dt/2)"),
+        "duration": _pos("s", 72000.0, "simulated time"),
+    },
+    "output": {
+        "interval": _pos("s", 3600.0, "simulated time between field outputs"),
+        "pictures": Key(bool, True, doc="render PNGs at the end of the run"),
+    },
+    "ice": {
+        "thickness": Key(float, 0.2, "m", lo=0.0, hi=100.0, doc="initial ice thickness h_i"),
+        "concentration": Key(float, 1.0, "1", lo=0.0, hi=1.0, doc="initial concentration N"),
+    },
+    "wind": {
+        "speed": Key(float, 0.0, "m/s", lo=0.0, hi=100.0, doc="uniform wind speed"),
+        "direction": Key(float, 270.0, "degree", lo=0.0, hi=360.0,
+                         doc="meteorological: where the wind blows from; 270 = from the west"),
+    },
+    "current": {
+        "speed": Key(float, 0.0, "m/s", lo=0.0, hi=10.0, doc="uniform ocean current speed"),
+        "direction": Key(float, 90.0, "degree", lo=0.0, hi=360.0,
+                         doc="oceanographic: where the current flows to; 90 = toward +x"),
+    },
+    "physics": {
+        "coriolis": Key(float, 0.0, "1/s", lo=-2e-4, hi=2e-4, doc="Coriolis parameter f"),
+        "gravity": _pos("m/s2", 9.81, "gravitational acceleration"),
+        "rho_ice": _pos("kg/m3", 910.0, "ice density"),
+        "rho_water": _pos("kg/m3", 1010.0, "sea-water density"),
+        "rho_air": _pos("kg/m3", 1.29, "air density"),
+        "drag_air": Key(float, 0.0015, "1", lo=0.0, hi=0.1, doc="wind drag coefficient C_a"),
+        "drag_water": Key(float, 0.0045, "1", lo=0.0, hi=0.1, doc="water drag coefficient C_w"),
+        "strength": Key(str, "shen", choices=("shen", "hibler"),
+                        doc="ice strength law: Shen Mohr-Coulomb (Eq. 5) or Hibler (1979)"),
+        "friction_angle": Key(float, 46.0, "degree", lo=0.0, hi=89.0, open_lo=True,
+                              doc="internal friction angle phi (Eq. 5)"),
+        "exponent": Key(float, 15.0, "1", lo=0.0, hi=100.0, doc="concentration exponent j (Eq. 5)"),
+        "max_concentration": Key(float, 1.0, "1", lo=0.0, hi=1.0, open_lo=True,
+                                 doc="N_max (Eq. 5, 20)"),
+        "mohr_coulomb": Key(str, "passive", choices=("passive", "switch"),
+                            doc="Eq. 5's sign: passive coefficient always, or active where the "
+                                "ice diverges faster than physics.switch_divergence"),
+        "switch_divergence": Key(float, 1e-6, "1/s", lo=0.0, hi=1.0, open_lo=True,
+                                 doc="divergence above which 'switch' uses the active coefficient"),
+        "hibler_pstar": _pos("N/m2", 27500.0, "Hibler's P*"),
+        "hibler_c": Key(float, 20.0, "1", lo=0.0, hi=100.0, doc="Hibler's C"),
+        "ellipse_ratio": Key(float, 2.0, "1", lo=0.1, hi=10.0, doc="yield-ellipse aspect ratio e"),
+        "viscosity_cap": Key(str, "constant", choices=("constant", "proportional"),
+                             doc="zeta_max constant (physics.zeta_max) or "
+                                 "physics.zeta_max_factor times the strength"),
+        "zeta_max": _pos("Pa s", 1.0e6, "constant bulk-viscosity cap (depth-averaged)"),
+        "zeta_max_factor": _pos("s", 2.5e8, "proportional cap: zeta_max = factor * P"),
+        "delta_min": _pos("1/s", 2e-9, "floor of the deformation rate Delta"),
+        "advection": Key(bool, True, doc="keep the momentum advection terms (Eq. 10, 11)"),
+    },
+    "solver": {
+        "iterations": Key(int, 2, "", lo=1, hi=200,
+                          doc="red-black line-sweep iterations per half-step"),
+    },
+}
+
+
+def _check_value(src: str, section: str, name: str, key: Key, value: Any) -> Any:
+    where = f"{src}: key '{section}.{name}'"
+    if key.kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} = {value!r} has the wrong type; allowed: {key.allowed()}")
+        return value
+    if key.kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} = {value!r} has the wrong type; allowed: {key.allowed()}")
+        if key.choices and value not in key.choices:
+            raise ConfigError(f"{where} = {value!r} is not allowed; allowed: {key.allowed()}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where} = {value!r} has the wrong type; allowed: {key.allowed()}")
+    if key.kind is int:
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise ConfigError(f"{where} = {value!r} is not an integer; "
+                                  f"allowed: {key.allowed()}")
+            value = int(value)
+    else:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{where} = {value!r} is not a finite number; "
+                              f"allowed: {key.allowed()}")
+    bad = ((key.lo is not None and (value < key.lo or (key.open_lo and value == key.lo)))
+           or (key.hi is not None and (value > key.hi or (key.open_hi and value == key.hi))))
+    if bad:
+        raise ConfigError(f"{where} = {value!r} is out of range; allowed: {key.allowed()}")
+    return value
+
+
+def _parse_override(item: str) -> tuple[str, str, Any]:
+    if "=" not in item:
+        raise ConfigError(f"--set '{item}': expected KEY=VALUE, e.g. --set wind.speed=20")
+    path, raw = item.split("=", 1)
+    path = path.strip()
+    parts = path.split(".")
+    if len(parts) != 2 or not all(parts):
+        raise ConfigError(f"--set '{item}': the key must be SECTION.NAME, e.g. wind.speed")
+    section, name = parts
+    if section not in SCHEMA or name not in SCHEMA[section]:
+        raise ConfigError(f"--set '{item}': unknown key '{path}'; known keys: "
+                          + ", ".join(f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]))
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        if SCHEMA[section][name].kind is not str:
+            raise ConfigError(f"--set '{item}': '{raw}' is not a TOML value; "
+                              f"allowed: {SCHEMA[section][name].allowed()}") from None
+        value = raw.strip()
+    return section, name, value
+
+
+def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None) -> dict:
+    """Read and check a case.
+
+    Parameters
+    ----------
+    case : path of a TOML case file, or a dict of the same shape.
+    overrides : ``["section.key=value", ...]`` (values parsed as TOML) or a dict
+        ``{"section.key": value}``.
+
+    Returns
+    -------
+    dict: every section and key of :data:`SCHEMA`, defaults filled in, values checked;
+    ``case.name`` set (from the file name when not given).
+    """
+    if isinstance(case, dict):
+        src, raw, stem = "case", copy.deepcopy(case), "case"
+    else:
+        path = Path(case)
+        src, stem = str(path), path.stem
+        if not path.is_file():
+            raise ConfigError(f"{src}: case file not found")
+        try:
+            raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{src}: malformed TOML: {exc}") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{src}: cannot read: {exc}") from None
+
+    cfg: dict[str, dict[str, Any]] = {s: {k: v.default for k, v in keys.items()}
+                                      for s, keys in SCHEMA.items()}
+    for section, table in raw.items():
+        if section not in SCHEMA:
+            raise ConfigError(f"{src}: unknown section '[{section}]'; allowed: "
+                              + ", ".join(SCHEMA))
+        if not isinstance(table, dict):
+            raise ConfigError(f"{src}: '{section}' must be a table ([{section}])")
+        for name, value in table.items():
+            if name not in SCHEMA[section]:
+                raise ConfigError(f"{src}: unknown key '{section}.{name}'; allowed in "
+                                  f"[{section}]: " + ", ".join(SCHEMA[section]))
+            cfg[section][name] = _check_value(src, section, name, SCHEMA[section][name], value)
+
+    if isinstance(overrides, dict):
+        items = [(*k.split(".", 1), v) for k, v in overrides.items()]
+        for item in items:
+            if len(item) != 3 or item[0] not in SCHEMA or item[1] not in SCHEMA[item[0]]:
+                raise ConfigError(f"override: unknown key '{'.'.join(map(str, item[:-1]))}'")
+    else:
+        items = [_parse_override(o) for o in overrides or []]
+    for section, name, value in items:
+        cfg[section][name] = _check_value("--set", section, name, SCHEMA[section][name], value)
+
+    if not cfg["case"]["name"]:
+        cfg["case"]["name"] = stem
+    _check_consistency(src, cfg)
+    return cfg
+
+
+def _divides(length: float, step: float) -> bool:
+    n = length / step
+    return abs(n - round(n)) < 1e-9 * max(1.0, n) and round(n) >= 1
+
+
+def _check_consistency(src: str, cfg: dict) -> None:
+    d, g, t, p = cfg["domain"], cfg["grid"], cfg["time"], cfg["particles"]
+    for axis, length, step in (("x", "length_x", "dx"), ("y", "length_y", "dy")):
+        if not _divides(d[length], g[step]):
+            raise ConfigError(f"{src}: key 'grid.{step}' = {g[step]:g} does not divide "
+                              f"domain.{length} = {d[length]:g}; allowed: a whole fraction of it")
+    nx, ny = round(d["length_x"] / g["dx"]), round(d["length_y"] / g["dy"])
+    if nx < 4 or ny < 4:
+        raise ConfigError(f"{src}: the grid has {nx} x {ny} cells; allowed: at least 4 x 4 "
+                          "(grid.dx, grid.dy against domain.length_x, domain.length_y)")
+    if nx * ny > 50_000_000:
+        raise ConfigError(f"{src}: the grid has {nx * ny} cells; allowed: at most 5e7")
+    if t["dt"] > t["duration"]:
+        raise ConfigError(f"{src}: key 'time.dt' = {t['dt']:g} exceeds time.duration = "
+                          f"{t['duration']:g}; allowed: 0 < dt <= duration (s)")
+    if p["smoothing_min"] > p["smoothing_max"]:
+        raise ConfigError(f"{src}: key 'particles.smoothing_min' exceeds "
+                          "particles.smoothing_max; allowed: min <= max")
+
+
+def grid_shape(cfg: dict) -> tuple[int, int]:
+    """(nx, ny) of a checked configuration."""
+    return (round(cfg["domain"]["length_x"] / cfg["grid"]["dx"]),
+            round(cfg["domain"]["length_y"] / cfg["grid"]["dy"]))
+
+
+def to_toml(cfg: dict) -> str:
+    """The resolved configuration as TOML text (stored in the output files)."""
+    lines = []
+    for section, table in cfg.items():
+        lines.append(f"[{section}]")
+        for name, value in table.items():
+            if isinstance(value, bool):
+                text = "true" if value else "false"
+            elif isinstance(value, str):
+                text = '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            else:
+                text = repr(value)
+            lines.append(f"{name} = {text}")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,81 @@
+"""The staggered Arakawa C-grid of the momentum equation (Fig. 1 of the paper).
+
+Cell centres ``(i + 1/2) dx, (j + 1/2) dy`` hold ice mass M, concentration N, mean
+thickness h, ice thickness h_i, strength P and the viscosities; x-faces ``i dx`` hold U,
+the wind and current x-components; y-faces ``j dy`` hold V and the y-components.  Fields
+are indexed ``[i, j]`` with i along x.  The basin is closed: the boundary faces are walls,
+and a face next to a land cell (``mask == 0``) is a wall too.
+"""
+from __future__ import annotations
+
+import numpy as np
+import taichi as ti
+
+
+@ti.data_oriented
+class Grid:
+    """C-grid geometry and state.
+
+    Parameters
+    ----------
+    nx, ny : number of cells in x and y.
+    dx, dy : cell size (m).
+    """
+
+    def __init__(self, nx: int, ny: int, dx: float, dy: float):
+        self.nx, self.ny = int(nx), int(ny)
+        self.dx, self.dy = float(dx), float(dy)
+        self.length_x, self.length_y = self.nx * self.dx, self.ny * self.dy
+        cells, ufaces, vfaces = (nx, ny), (nx + 1, ny), (nx, ny + 1)
+        self.mask = ti.field(ti.i32, cells)              # 1 water, 0 land
+        self.umask = ti.field(ti.i32, ufaces)            # 1 where U is free
+        self.vmask = ti.field(ti.i32, vfaces)
+        # cell centres
+        self.mass = ti.field(float, cells)               # M = rho_i h (kg/m2)
+        self.concentration = ti.field(float, cells)      # N (1)
+        self.thickness = ti.field(float, cells)          # h = N h_i (m)
+        self.ice_thickness = ti.field(float, cells)      # h_i (m)
+        self.strength_raw = ti.field(float, cells)       # P2G'd strength resultant (N/m)
+        self.pressure = ti.field(float, cells)           # P of Eq. 2 as a resultant (N/m)
+        self.zeta = ti.field(float, cells)               # bulk viscosity x h (kg/s)
+        self.eta = ti.field(float, cells)                # shear viscosity x h (kg/s)
+        self.divergence = ti.field(float, cells)         # eps_11 + eps_22 (1/s)
+        self.ssh = ti.field(float, cells)                # sea-surface height zeta_s (m)
+        self.eta_corner = ti.field(float, (nx + 1, ny + 1))
+        # velocity points
+        self.u = ti.field(float, ufaces)
+        self.v = ti.field(float, vfaces)
+        self.u_old = ti.field(float, ufaces)
+        self.v_old = ti.field(float, vfaces)
+        self.wind_u = ti.field(float, ufaces)
+        self.wind_v = ti.field(float, vfaces)
+        self.current_u = ti.field(float, ufaces)
+        self.current_v = ti.field(float, vfaces)
+        # scratch of the batched line solver: x-lines (one per row), y-lines (one per column)
+        self.xa, self.xb, self.xc, self.xd, self.xcp, self.xdp = (
+            ti.field(float, (ny, nx + 1)) for _ in range(6))
+        self.ya, self.yb, self.yc, self.yd, self.ycp, self.ydp = (
+            ti.field(float, (nx, ny + 1)) for _ in range(6))
+        self.set_mask(np.ones((nx, ny), dtype=np.int32))
+
+    def set_mask(self, mask: np.ndarray) -> None:
+        """Set the land mask (1 water, 0 land; shape (nx, ny)) and derive the face masks."""
+        mask = (np.asarray(mask) != 0).astype(np.int32)
+        um = np.zeros((self.nx + 1, self.ny), np.int32)
+        um[1:-1] = mask[1:] & mask[:-1]
+        vm = np.zeros((self.nx, self.ny + 1), np.int32)
+        vm[:, 1:-1] = mask[:, 1:] & mask[:, :-1]
+        self.mask.from_numpy(mask)
+        self.umask.from_numpy(um)
+        self.vmask.from_numpy(vm)
+
+    def x_centres(self) -> np.ndarray:
+        return (np.arange(self.nx) + 0.5) * self.dx
+
+    def y_centres(self) -> np.ndarray:
+        return (np.arange(self.ny) + 0.5) * self.dy
+
+    def cell_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """U and V averaged to cell centres, shape (nx, ny) each."""
+        u, v = self.u.to_numpy(), self.v.to_numpy()
+        return 0.5 * (u[1:] + u[:-1]), 0.5 * (v[:, 1:] + v[:, :-1])

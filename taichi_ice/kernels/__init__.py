@@ -1,0 +1,1 @@
+"""Taichi kernels of the modified PIC method, with the maths in small ``@ti.func``s."""

@@ -1,0 +1,189 @@
+"""Momentum equation (Eq. 1, 10-12) on the C-grid, solved by line sweeps.
+
+For U on x-face (i, j) between cells i-1 and i (and V likewise on y-faces), per unit area
+
+    M dU/dt = F_x + c_a (U_a - U) + c_w (U_w - U) + M f V - M g d(zeta_s)/dx - M (U.grad) U
+
+with ``F_x = d(sigma_11)/dx + d(sigma_12)/dy`` from the VP stress resultants
+``sigma_11 = (zeta + eta) e11 + (zeta - eta) e22 - P/2``, ``sigma_12 = 2 eta e12``, and the
+quadratic drags linearised about the current iterate, ``c = rho C |V_a - V|`` (Sec. 2.1).
+Backward Euler over the half-step: the terms coupling U along its own line (the x-line of
+row j) are implicit and go into a tridiagonal system; the terms coupling other lines (the
+neighbouring rows, the V cross terms, Coriolis) take the latest iterate.  Lines are swept
+red-black (zebra): even rows in parallel, then odd rows using the updated even ones; the
+driver repeats the sweep, re-evaluating viscosities and drags, to converge the coupling.
+"""
+import taichi as ti
+
+from .tridiag import thomas
+
+
+@ti.func
+def _vbar(g: ti.template(), field: ti.template(), i, j):
+    """Mean of a V-point field around U-face (i, j)."""
+    s = 0.0
+    n = 0
+    for a, b in ti.static(ti.ndrange(2, 2)):
+        ii, jj = i - 1 + a, j + b
+        if 0 <= ii < g.nx:
+            s += field[ii, jj]
+            n += 1
+    return s / ti.max(n, 1)
+
+
+@ti.func
+def _ubar(g: ti.template(), field: ti.template(), i, j):
+    """Mean of a U-point field around V-face (i, j)."""
+    s = 0.0
+    n = 0
+    for a, b in ti.static(ti.ndrange(2, 2)):
+        ii, jj = i + a, j - 1 + b
+        if 0 <= jj < g.ny:
+            s += field[ii, jj]
+            n += 1
+    return s / ti.max(n, 1)
+
+
+@ti.func
+def u_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
+    """Implicit U along the x-lines (rows) of one colour: rows j = parity, parity+2, ..."""
+    nf = g.nx + 1
+    for jj in range((g.ny + 1 - parity) // 2):
+        j = 2 * jj + parity
+        for i in range(nf):
+            a, b, c, d = 0.0, 1.0, 0.0, 0.0
+            if g.umask[i, j] == 1:
+                mu = 0.5 * (g.mass[i - 1, j] + g.mass[i, j])
+                zp_w = g.zeta[i - 1, j] + g.eta[i - 1, j]
+                zp_e = g.zeta[i, j] + g.eta[i, j]
+                zm_w = g.zeta[i - 1, j] - g.eta[i - 1, j]
+                zm_e = g.zeta[i, j] - g.eta[i, j]
+                en = g.eta_corner[i, j + 1]
+                es = g.eta_corner[i, j]
+                vb = _vbar(g, g.v, i, j)
+                # drags linearised about the current iterate
+                wu, wv = g.wind_u[i, j], _vbar(g, g.wind_v, i, j)
+                cu, cv = g.current_u[i, j], _vbar(g, g.current_v, i, j)
+                ui = g.u[i, j]
+                ca = phys.rho_air * phys.drag_air * ti.sqrt((wu - ui) ** 2 + (wv - vb) ** 2)
+                cw = phys.rho_water * phys.drag_water * ti.sqrt((cu - ui) ** 2 + (cv - vb) ** 2)
+                a = -dt * zp_w / g.dx ** 2
+                c = -dt * zp_e / g.dx ** 2
+                b = mu + dt * ((zp_w + zp_e) / g.dx ** 2 + (en + es) / g.dy ** 2 + ca + cw)
+                un = g.u[i, ti.min(j + 1, g.ny - 1)]   # en, es vanish on the walls
+                us = g.u[i, ti.max(j - 1, 0)]
+                vx_n = (g.v[i, j + 1] - g.v[i - 1, j + 1]) / g.dx
+                vx_s = (g.v[i, j] - g.v[i - 1, j]) / g.dx
+                force = ((zm_e * (g.v[i, j + 1] - g.v[i, j])
+                          - zm_w * (g.v[i - 1, j + 1] - g.v[i - 1, j])) / (g.dx * g.dy)
+                         - (g.pressure[i, j] - g.pressure[i - 1, j]) / (2.0 * g.dx)
+                         + (en * un + es * us) / g.dy ** 2
+                         + (en * vx_n - es * vx_s) / g.dy
+                         + ca * wu + cw * cu
+                         + mu * phys.coriolis * vb
+                         - mu * phys.gravity * (g.ssh[i, j] - g.ssh[i - 1, j]) / g.dx)
+                if ti.static(phys.advection):
+                    uo = g.u_old[i, j]
+                    dudx = (g.u_old[i + 1, j] - uo) / g.dx
+                    if uo > 0.0:
+                        dudx = (uo - g.u_old[i - 1, j]) / g.dx
+                    vo = _vbar(g, g.v_old, i, j)
+                    dudy = 0.0
+                    if vo > 0.0 and j > 0:
+                        dudy = (uo - g.u_old[i, j - 1]) / g.dy
+                    elif vo < 0.0 and j + 1 < g.ny:
+                        dudy = (g.u_old[i, j + 1] - uo) / g.dy
+                    force -= mu * (uo * dudx + vo * dudy)
+                d = mu * g.u_old[i, j] + dt * force
+                b = ti.max(b, 1e-30)   # no ice, no wind, no current: U = 0
+            g.xa[j, i] = a
+            g.xb[j, i] = b
+            g.xc[j, i] = c
+            g.xd[j, i] = d
+        thomas(g.xa, g.xb, g.xc, g.xd, g.xcp, g.xdp, j, nf)
+        for i in range(nf):
+            g.u[i, j] = g.xdp[j, i]
+
+
+@ti.func
+def v_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
+    """Implicit V along the y-lines (columns) of one colour: columns i = parity, parity+2."""
+    nf = g.ny + 1
+    for ii in range((g.nx + 1 - parity) // 2):
+        i = 2 * ii + parity
+        for j in range(nf):
+            a, b, c, d = 0.0, 1.0, 0.0, 0.0
+            if g.vmask[i, j] == 1:
+                mv = 0.5 * (g.mass[i, j - 1] + g.mass[i, j])
+                zp_s = g.zeta[i, j - 1] + g.eta[i, j - 1]
+                zp_n = g.zeta[i, j] + g.eta[i, j]
+                zm_s = g.zeta[i, j - 1] - g.eta[i, j - 1]
+                zm_n = g.zeta[i, j] - g.eta[i, j]
+                ee = g.eta_corner[i + 1, j]
+                ew = g.eta_corner[i, j]
+                ub = _ubar(g, g.u, i, j)
+                wu, wv = _ubar(g, g.wind_u, i, j), g.wind_v[i, j]
+                cu, cv = _ubar(g, g.current_u, i, j), g.current_v[i, j]
+                vi = g.v[i, j]
+                ca = phys.rho_air * phys.drag_air * ti.sqrt((wu - ub) ** 2 + (wv - vi) ** 2)
+                cw = phys.rho_water * phys.drag_water * ti.sqrt((cu - ub) ** 2 + (cv - vi) ** 2)
+                a = -dt * zp_s / g.dy ** 2
+                c = -dt * zp_n / g.dy ** 2
+                b = mv + dt * ((zp_s + zp_n) / g.dy ** 2 + (ee + ew) / g.dx ** 2 + ca + cw)
+                ve = g.v[ti.min(i + 1, g.nx - 1), j]   # ee, ew vanish on the walls
+                vw = g.v[ti.max(i - 1, 0), j]
+                uy_e = (g.u[i + 1, j] - g.u[i + 1, j - 1]) / g.dy
+                uy_w = (g.u[i, j] - g.u[i, j - 1]) / g.dy
+                force = ((zm_n * (g.u[i + 1, j] - g.u[i, j])
+                          - zm_s * (g.u[i + 1, j - 1] - g.u[i, j - 1])) / (g.dx * g.dy)
+                         - (g.pressure[i, j] - g.pressure[i, j - 1]) / (2.0 * g.dy)
+                         + (ee * ve + ew * vw) / g.dx ** 2
+                         + (ee * uy_e - ew * uy_w) / g.dx
+                         + ca * wv + cw * cv
+                         - mv * phys.coriolis * ub
+                         - mv * phys.gravity * (g.ssh[i, j] - g.ssh[i, j - 1]) / g.dy)
+                if ti.static(phys.advection):
+                    vo = g.v_old[i, j]
+                    dvdy = (g.v_old[i, j + 1] - vo) / g.dy
+                    if vo > 0.0:
+                        dvdy = (vo - g.v_old[i, j - 1]) / g.dy
+                    uo = _ubar(g, g.u_old, i, j)
+                    dvdx = 0.0
+                    if uo > 0.0 and i > 0:
+                        dvdx = (vo - g.v_old[i - 1, j]) / g.dx
+                    elif uo < 0.0 and i + 1 < g.nx:
+                        dvdx = (g.v_old[i + 1, j] - vo) / g.dx
+                    force -= mv * (uo * dvdx + vo * dvdy)
+                d = mv * g.v_old[i, j] + dt * force
+                b = ti.max(b, 1e-30)
+            g.ya[i, j] = a
+            g.yb[i, j] = b
+            g.yc[i, j] = c
+            g.yd[i, j] = d
+        thomas(g.ya, g.yb, g.yc, g.yd, g.ycp, g.ydp, i, nf)
+        for j in range(nf):
+            g.v[i, j] = g.ydp[i, j]
+
+
+@ti.func
+def save_old_stage(g: ti.template()):
+    """Keep the velocities at the start of the half-step (backward Euler's U^n)."""
+    for i, j in g.u:
+        g.u_old[i, j] = g.u[i, j]
+    for i, j in g.v:
+        g.v_old[i, j] = g.v[i, j]
+
+
+@ti.kernel
+def solve_u_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.template()):
+    u_lines(g, phys, dt, parity)
+
+
+@ti.kernel
+def solve_v_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.template()):
+    v_lines(g, phys, dt, parity)
+
+
+@ti.kernel
+def save_old(g: ti.template()):
+    save_old_stage(g)

@@ -1,0 +1,121 @@
+"""Viscous-plastic rheology (Hibler 1979; Eq. 2-5) on the C-grid.
+
+Stresses are carried as resultants (stress x mean thickness h, N/m), which is what the
+internal force of Eq. (12) differentiates.  The pressure term of Eq. (2) is ``-P/2``; the
+static compressive stress of ice at rest must equal Eq. (5) for the steady ridge to be
+Eq. (21), so P here is twice Eq. (5) (Eq. 5 without its ``/2``; spec Sec. 2.3).
+
+Strength laws are small objects with one ``@ti.func``: the strength resultant per unit
+particle mass, evaluated on the particles where N is exact and moved to the grid by P2G.
+"""
+import math
+
+import taichi as ti
+
+from .funcs import deformation
+
+
+@ti.data_oriented
+class ShenStrength:
+    """Shen, Su & Liu (2000) Mohr-Coulomb pressure, Eq. (5).
+
+    ``P h = K (1 - rho_i/rho_w) rho_i g h_i (N/N_max)^j * h`` with K = tan^2(pi/4 +- phi/2);
+    per unit particle mass (``m = rho_i h area``) that is ``(1 - rho_i/rho_w) g h_i
+    (N/N_max)^j`` times K, and K is applied on the grid (passive, or switched by the
+    divergence there)."""
+
+    name = "shen"
+
+    def __init__(self, phys):
+        phi = math.radians(phys.friction_angle)
+        self.k_passive = math.tan(math.pi / 4 + phi / 2) ** 2
+        self.k_active = math.tan(math.pi / 4 - phi / 2) ** 2
+        self.buoyancy_g = (1.0 - phys.rho_ice / phys.rho_water) * phys.gravity
+        self.n_max = phys.n_max
+        self.exponent = phys.exponent
+        self.switch = phys.mohr_coulomb == "switch"
+        self.switch_divergence = phys.switch_divergence
+
+    @ti.func
+    def particle_factor(self, h_i, conc):
+        return self.buoyancy_g * h_i * (conc / self.n_max) ** self.exponent
+
+    @ti.func
+    def coefficient(self, divergence):
+        k = self.k_passive
+        if ti.static(self.switch):
+            if divergence > self.switch_divergence:
+                k = self.k_active
+        return k
+
+
+@ti.data_oriented
+class HiblerStrength:
+    """Hibler (1979): ``P = P* h exp(-C (1 - N))``; per unit particle mass
+    ``(P*/rho_i) exp(-C (1 - N))``."""
+
+    name = "hibler"
+
+    def __init__(self, phys):
+        self.pstar_per_density = phys.hibler_pstar / phys.rho_ice
+        self.c = phys.hibler_c
+
+    @ti.func
+    def particle_factor(self, h_i, conc):
+        return self.pstar_per_density * ti.exp(-self.c * (1.0 - conc))
+
+    @ti.func
+    def coefficient(self, divergence):
+        return 1.0
+
+
+def make_strength(phys):
+    return {"shen": ShenStrength, "hibler": HiblerStrength}[phys.strength](phys)
+
+
+@ti.func
+def corner_shear(g: ti.template(), i, j):
+    """eps_12 at corner (i, j); zero on walls and coasts (free slip)."""
+    e = 0.0
+    if 0 < i < g.nx and 0 < j < g.ny:
+        if g.mask[i - 1, j - 1] * g.mask[i, j - 1] * g.mask[i - 1, j] * g.mask[i, j] == 1:
+            e = 0.5 * ((g.u[i, j] - g.u[i, j - 1]) / g.dy + (g.v[i, j] - g.v[i - 1, j]) / g.dx)
+    return e
+
+
+@ti.func
+def viscosities_stage(g: ti.template(), law: ti.template(), phys: ti.template()):
+    """Eq. (3-4) at the cell centres from the current velocities; eta at the corners."""
+    for i, j in g.zeta:
+        zeta, eta, press, div = 0.0, 0.0, 0.0, 0.0
+        if g.mask[i, j] == 1:
+            e11 = (g.u[i + 1, j] - g.u[i, j]) / g.dx
+            e22 = (g.v[i, j + 1] - g.v[i, j]) / g.dy
+            e12 = 0.25 * (corner_shear(g, i, j) + corner_shear(g, i + 1, j)
+                          + corner_shear(g, i, j + 1) + corner_shear(g, i + 1, j + 1))
+            div = e11 + e22
+            press = law.coefficient(div) * g.strength_raw[i, j]
+            delta = ti.max(deformation(e11, e22, e12, phys.ellipse), phys.delta_min)
+            cap = 0.0
+            if ti.static(phys.cap_constant):
+                cap = phys.zeta_max * g.thickness[i, j]
+            else:
+                cap = phys.zeta_max_factor * press
+            zeta = ti.min(press / (2.0 * delta), cap)
+            eta = zeta / (phys.ellipse * phys.ellipse)
+        g.zeta[i, j] = zeta
+        g.eta[i, j] = eta
+        g.pressure[i, j] = press
+        g.divergence[i, j] = div
+    for i, j in g.eta_corner:
+        e = 0.0
+        if 0 < i < g.nx and 0 < j < g.ny:
+            e = 0.25 * (g.eta[i - 1, j - 1] + g.eta[i, j - 1] + g.eta[i - 1, j] + g.eta[i, j])
+            if g.mask[i - 1, j - 1] * g.mask[i, j - 1] * g.mask[i - 1, j] * g.mask[i, j] == 0:
+                e = 0.0
+        g.eta_corner[i, j] = e
+
+
+@ti.kernel
+def viscosities(g: ti.template(), law: ti.template(), phys: ti.template()):
+    viscosities_stage(g, law, phys)

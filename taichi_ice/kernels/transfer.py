@@ -1,0 +1,168 @@
+"""Particle <-> grid transfer with a truncated Gaussian (Eq. 6-9, 14-16).
+
+The Gaussian of Eq. (7) is separable, so a particle's weights on a (2R+1)^2 stencil are
+the product of two 1-D sets of 2R+1 exponentials.  Each 1-D set is normalised to sum to
+one over the full stencil, so truncation loses no mass, and stencil points beyond a wall
+are folded back onto their mirror points inside the basin: this is exactly the
+contribution of a mirror particle across the wall, which keeps a uniform field uniform up
+to the wall while the grid holds exactly the particles' mass.  For G2P the normal velocity
+is folded with a minus sign (it is odd about the wall and vanishes on it), the tangential
+one with a plus sign (free slip).  The kernel width is ``l = (dx + dy) / 2`` (Sec. 3.3).
+"""
+import math
+
+import taichi as ti
+
+from .funcs import fold_cell, fold_face
+
+
+@ti.func
+def _weights(r0, step: ti.template(), R: ti.template()):
+    """Normalised exp(-(r0 + a*step)^2) for a = -R..R with one exponential: the factor
+    exp(-r0^2) cancels in the normalisation, leaving exp(-2 r0 s)^a * exp(-a^2 s^2)."""
+    w = ti.Vector.zero(float, 2 * R + 1)
+    q = ti.exp(-2.0 * r0 * step)
+    qa = 1.0
+    for _ in ti.static(range(R)):
+        qa /= q                                 # q^(-R)
+    s = 0.0
+    for a in ti.static(range(2 * R + 1)):
+        w[a] = qa * ti.static(math.exp(-((a - R) * step) ** 2))
+        s += w[a]
+        qa *= q
+    return w / s
+
+
+@ti.func
+def cell_weights(pos, d: ti.template(), l: ti.template(), R: ti.template()):
+    """Base cell of ``pos`` and the normalised weights of cells base-R .. base+R."""
+    base = int(ti.floor(pos / d))
+    r0 = ((base + 0.5) * d - pos) / l
+    return base, _weights(r0, ti.static(d / l), R)
+
+
+@ti.func
+def face_weights(pos, d: ti.template(), l: ti.template(), R: ti.template()):
+    """Nearest face of ``pos`` and the normalised weights of faces base-R .. base+R."""
+    base = int(ti.floor(pos / d + 0.5))
+    r0 = (base * d - pos) / l
+    return base, _weights(r0, ti.static(d / l), R)
+
+
+@ti.func
+def p2g_stage(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
+    """Eq. (6-9): particle mass, concentration and strength onto the cell centres.
+
+    Grid mass is ``sum m_k w / (dx dy)`` (exact), concentration is Eq. (9) with the
+    particle areas ``m_k / M_k``, and the strength resultant is evaluated on the particles
+    (where N is exact) and moved the same way."""
+    for i, j in g.mass:
+        g.mass[i, j] = 0.0
+        g.concentration[i, j] = 0.0
+        g.strength_raw[i, j] = 0.0
+    inv_area = 1.0 / (g.dx * g.dy)
+    ti.loop_config(serialize=True)   # float atomics cost more than a second core gains
+    for k in range(p.n):
+        m = p.mass[k]
+        if m > 0.0:
+            bx, wx = cell_weights(p.x[k], g.dx, g.kernel_width, g.rx)
+            by, wy = cell_weights(p.y[k], g.dy, g.kernel_width, g.ry)
+            area = m / p.density[k]
+            conc = area * p.concentration[k] * inv_area
+            mass = m * inv_area
+            strength = m * law.particle_factor(p.ice_thickness[k], p.concentration[k]) * inv_area
+            norm = 1.0
+            if ti.static(g.has_land):
+                s = 0.0
+                for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+                    i = fold_cell(bx + a - g.rx, g.nx)
+                    j = fold_cell(by + b - g.ry, g.ny)
+                    s += wx[a] * wy[b] * g.mask[i, j]
+                norm = 1.0 / s if s > 0.0 else 0.0
+            for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+                i = fold_cell(bx + a - g.rx, g.nx)
+                j = fold_cell(by + b - g.ry, g.ny)
+                w = wx[a] * wy[b] * norm
+                if ti.static(g.has_land):
+                    w *= g.mask[i, j]
+                g.mass[i, j] += w * mass
+                g.concentration[i, j] += w * conc
+                g.strength_raw[i, j] += w * strength
+    for i, j in g.mass:
+        h = g.mass[i, j] / phys.rho_ice
+        n = ti.min(g.concentration[i, j], 1.0)
+        g.thickness[i, j] = h
+        g.concentration[i, j] = n
+        g.ice_thickness[i, j] = h / n if n > 1e-12 else 0.0
+
+
+@ti.func
+def sample_u(g: ti.template(), x, y):
+    """Eq. (14): U at a point, normal (odd) mirror at x-walls, free slip at y-walls."""
+    bx, wx = face_weights(x, g.dx, g.kernel_width, g.rx)
+    by, wy = cell_weights(y, g.dy, g.kernel_width, g.ry)
+    s = 0.0
+    for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+        f, sign = fold_face(bx + a - g.rx, g.nx)
+        j = fold_cell(by + b - g.ry, g.ny)
+        s += wx[a] * wy[b] * sign * g.u[f, j]
+    return s
+
+
+@ti.func
+def sample_v(g: ti.template(), x, y):
+    """Eq. (15): V at a point, normal (odd) mirror at y-walls, free slip at x-walls."""
+    bx, wx = cell_weights(x, g.dx, g.kernel_width, g.rx)
+    by, wy = face_weights(y, g.dy, g.kernel_width, g.ry)
+    s = 0.0
+    for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+        i = fold_cell(bx + a - g.rx, g.nx)
+        f, sign = fold_face(by + b - g.ry, g.ny)
+        s += wx[a] * wy[b] * sign * g.v[i, f]
+    return s
+
+
+@ti.func
+def reflect(x, length):
+    """Keep a coordinate inside [0, length] by reflection at the walls."""
+    r = x
+    if r < 0.0:
+        r = -r
+    if r > length:
+        r = 2.0 * length - r
+    return ti.min(ti.max(r, 1e-9 * length), length * (1.0 - 1e-9))
+
+
+@ti.func
+def g2p_drift_stage(g: ti.template(), p: ti.template(), dt):
+    """Eq. (14-16): grid velocity onto the particles, then move them by ``dt``.
+
+    A move that would end in a land cell is dropped along that axis."""
+    for k in range(p.n):
+        x, y = p.x[k], p.y[k]
+        u = sample_u(g, x, y)
+        v = sample_v(g, x, y)
+        p.u[k] = u
+        p.v[k] = v
+        xn = reflect(x + dt * u, g.length_x)
+        yn = reflect(y + dt * v, g.length_y)
+        if ti.static(g.has_land):
+            i0, j0 = int(x / g.dx), int(y / g.dy)
+            i1, j1 = int(xn / g.dx), int(yn / g.dy)
+            if g.mask[i1, j0] == 0:
+                xn = x
+                i1 = i0
+            if g.mask[i1, j1] == 0:
+                yn = y
+        p.x[k] = xn
+        p.y[k] = yn
+
+
+@ti.kernel
+def p2g(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
+    p2g_stage(g, p, law, phys)
+
+
+@ti.kernel
+def g2p_drift(g: ti.template(), p: ti.template(), dt: float):
+    g2p_drift_stage(g, p, dt)

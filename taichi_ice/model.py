@@ -1,0 +1,186 @@
+"""The modified PIC model of Wang, Ji & Yue: it owns the state and takes a step.
+
+One step is two half-steps of dt/2 (Sec. 3.2).  Each half-step, in order:
+
+1. P2G      particles -> cell centres: mass, concentration, strength  (Eq. 6-9)
+2. momentum line sweeps on the C-grid: the first half-step starts with
+            U along x-lines, the second with V along y-lines          (Eq. 10-13)
+3. G2P      grid velocity -> particles                                 (Eq. 14-15)
+4. drift    particles move by dt/2                                     (Eq. 16)
+5. density  cell lists, SPH density and smoothing length              (Eq. 17-18)
+6. ice      concentration and thickness with the ridging cap           (Eq. 19-20)
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from . import backend
+from .config import grid_shape
+from .grid import Grid
+from .kernels import momentum, rheology, sph, transfer
+from .particles import Particles, lattice
+
+
+@ti.data_oriented
+class Physics:
+    """Physical parameters of a case (SI units), read by the kernels at compile time."""
+
+    def __init__(self, cfg: dict):
+        ph, pa = cfg["physics"], cfg["particles"]
+        self.gravity = ph["gravity"]                  # m/s2
+        self.rho_ice = ph["rho_ice"]                  # kg/m3
+        self.rho_water = ph["rho_water"]
+        self.rho_air = ph["rho_air"]
+        self.drag_air = ph["drag_air"]                # 1
+        self.drag_water = ph["drag_water"]
+        self.coriolis = ph["coriolis"]                # 1/s
+        self.strength = ph["strength"]
+        self.friction_angle = ph["friction_angle"]    # degree
+        self.exponent = ph["exponent"]
+        self.n_max = ph["max_concentration"]
+        self.mohr_coulomb = ph["mohr_coulomb"]
+        self.switch_divergence = ph["switch_divergence"]
+        self.hibler_pstar = ph["hibler_pstar"]        # N/m2
+        self.hibler_c = ph["hibler_c"]
+        self.ellipse = ph["ellipse_ratio"]
+        self.cap_constant = ph["viscosity_cap"] == "constant"
+        self.zeta_max = ph["zeta_max"]                # Pa s
+        self.zeta_max_factor = ph["zeta_max_factor"]  # s
+        self.delta_min = ph["delta_min"]              # 1/s
+        self.advection = bool(ph["advection"])
+        self.l_min = pa["smoothing_min"]
+        self.l_max = pa["smoothing_max"]
+
+
+def wind_vector(speed: float, direction: float) -> tuple[float, float]:
+    """Meteorological direction (where it blows from, degrees) -> (u, v) toward."""
+    rad = math.radians(direction)
+    return -speed * math.sin(rad), -speed * math.cos(rad)
+
+
+def current_vector(speed: float, direction: float) -> tuple[float, float]:
+    """Oceanographic direction (where it flows to, degrees) -> (u, v)."""
+    rad = math.radians(direction)
+    return speed * math.sin(rad), speed * math.cos(rad)
+
+
+# Fused half-step kernels: a Taichi launch costs ~70 us from Python here, so the stages
+# (each also a kernel of its own, for tests) run as successive loops of three kernels.
+@ti.kernel
+def _begin_half_step(g: ti.template(), p: ti.template(), law: ti.template(),
+                     phys: ti.template()):
+    transfer.p2g_stage(g, p, law, phys)                     # Eq. 6-9
+    momentum.save_old_stage(g)
+
+
+@ti.kernel
+def _momentum_iteration(g: ti.template(), law: ti.template(), phys: ti.template(),
+                        dt: float, u_first: ti.template()):
+    rheology.viscosities_stage(g, law, phys)                # Eq. 2-5
+    if ti.static(u_first):                                  # red, then black lines
+        momentum.u_lines(g, phys, dt, 0)
+        momentum.u_lines(g, phys, dt, 1)
+    momentum.v_lines(g, phys, dt, 0)
+    momentum.v_lines(g, phys, dt, 1)
+    if ti.static(not u_first):
+        momentum.u_lines(g, phys, dt, 0)
+        momentum.u_lines(g, phys, dt, 1)
+
+
+@ti.kernel
+def _end_half_step(g: ti.template(), p: ti.template(), phys: ti.template(), dt: float):
+    transfer.g2p_drift_stage(g, p, dt)                      # Eq. 14-16
+    sph.bin_stage(g, p)                                     # cell lists
+    sph.density_stage(g, p, phys)                           # Eq. 17-20
+
+
+class Model:
+    """Particles, grid and the half-step sequence of one case.
+
+    Parameters
+    ----------
+    cfg : a configuration checked by :func:`taichi_ice.config.load_case`.
+    mask : optional land mask (1 water, 0 land), shape (nx, ny).
+    """
+
+    def __init__(self, cfg: dict, mask: np.ndarray | None = None):
+        backend.require()
+        self.cfg = cfg
+        nx, ny = grid_shape(cfg)
+        dx, dy = cfg["grid"]["dx"], cfg["grid"]["dy"]
+        g = self.grid = Grid(nx, ny, dx, dy)
+        g.has_land = mask is not None and not np.all(np.asarray(mask) != 0)
+        if mask is not None:
+            g.set_mask(mask)
+        g.kernel_width = 0.5 * (dx + dy)                          # l of Eq. 14-15
+        g.rx = max(1, math.ceil(2.0 * g.kernel_width / dx))       # stencil half-widths
+        g.ry = max(1, math.ceil(2.0 * g.kernel_width / dy))
+        self.phys = Physics(cfg)
+        self.law = rheology.make_strength(self.phys)
+        self.dt = cfg["time"]["dt"]
+        self.iterations = cfg["solver"]["iterations"]
+        self.time = 0.0
+        self.steps = 0
+
+        npc = cfg["particles"]["per_cell"]
+        x, y = lattice(nx, ny, dx, dy, npc, mask)
+        self.particles = p = Particles(len(x), nx * ny)
+        h0, n0 = cfg["ice"]["thickness"], cfg["ice"]["concentration"]
+        rho = self.phys.rho_ice
+        sx, sy = dx / npc, dy / npc
+        dens = rho * h0 * n0
+        l0 = cfg["particles"]["smoothing_factor"] * math.sqrt(sx * sy)
+        full = np.ones(len(x))
+        p.x.from_numpy(x)
+        p.y.from_numpy(y)
+        p.u.from_numpy(0 * full)
+        p.v.from_numpy(0 * full)
+        p.mass.from_numpy(dens * sx * sy * full)
+        p.ice_thickness.from_numpy(h0 * full)
+        p.concentration.from_numpy(n0 * full)
+        p.density.from_numpy(dens * full)
+        p.density0.from_numpy(dens * full)
+        p.smoothing_length.from_numpy(l0 * full)
+        p.smoothing_length0.from_numpy(l0 * full)
+        self.set_uniform_forcing(*wind_vector(cfg["wind"]["speed"], cfg["wind"]["direction"]),
+                                 *current_vector(cfg["current"]["speed"],
+                                                 cfg["current"]["direction"]))
+        sph.bin_particles(g, p)
+        transfer.p2g(g, p, self.law, self.phys)
+        rheology.viscosities(g, self.law, self.phys)
+
+    def set_uniform_forcing(self, wind_u: float, wind_v: float,
+                            current_u: float = 0.0, current_v: float = 0.0) -> None:
+        """Uniform wind and current (m/s, toward) at every velocity point."""
+        g = self.grid
+        g.wind_u.fill(wind_u)
+        g.wind_v.fill(wind_v)
+        g.current_u.fill(current_u)
+        g.current_v.fill(current_v)
+
+    def step(self) -> None:
+        """Advance the model by one time step dt: two half-steps."""
+        self.half_step(first=True)
+        self.half_step(first=False)
+        self.steps += 1
+        self.time = self.steps * self.dt
+
+    def half_step(self, first: bool) -> None:
+        """One half-step of dt/2; ``first`` starts the momentum sweeps with U (x-lines),
+        otherwise with V (y-lines)."""
+        g, p, law, phys = self.grid, self.particles, self.law, self.phys
+        dt = 0.5 * self.dt
+        _begin_half_step(g, p, law, phys)                   # P2G
+        for _ in range(self.iterations):                    # momentum line sweeps
+            _momentum_iteration(g, law, phys, dt, first)
+        _end_half_step(g, p, phys, dt)                      # G2P, drift, density, ice
+
+    # -- diagnostics -------------------------------------------------------------------
+    def particle_mass(self) -> float:
+        return float(np.sum(self.particles.mass.to_numpy()))
+
+    def grid_mass(self) -> float:
+        g = self.grid
+        return float(np.sum(g.mass.to_numpy()) * g.dx * g.dy)

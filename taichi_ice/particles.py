@@ -1,0 +1,56 @@
+"""Lagrangian ice particles (struct of arrays) and their initial seeding.
+
+Each particle carries position, velocity, constant mass, ice thickness h_i, concentration
+N, smoothing length (initial l0 and current l) and its SPH areal mass density M (Eq. 17);
+``m / M`` is the area it stands for.  ``cell``, ``slot`` and ``order`` are the counting-sort
+cell list used by the SPH sum.
+"""
+from __future__ import annotations
+
+import numpy as np
+import taichi as ti
+
+
+@ti.data_oriented
+class Particles:
+    """Particle state for ``n`` particles on a grid of ``ncells`` cells."""
+
+    def __init__(self, n: int, ncells: int):
+        self.n = int(n)
+        shape = (self.n,)
+        self.x, self.y, self.u, self.v = (ti.field(float, shape) for _ in range(4))
+        self.mass = ti.field(float, shape)                  # kg
+        self.ice_thickness = ti.field(float, shape)         # h_i (m)
+        self.concentration = ti.field(float, shape)         # N (1)
+        self.smoothing_length = ti.field(float, shape)      # l (m), Eq. 18
+        self.smoothing_length0 = ti.field(float, shape)     # l0 (m)
+        self.density = ti.field(float, shape)               # M (kg/m2), Eq. 17
+        self.density0 = ti.field(float, shape)              # M at t = 0
+        self.cell = ti.field(ti.i32, shape)
+        self.slot = ti.field(ti.i32, shape)
+        self.order = ti.field(ti.i32, shape)
+        self.sorted_x, self.sorted_y, self.sorted_mass = (ti.field(float, shape) for _ in range(3))
+        self.cell_count = ti.field(ti.i32, ncells)
+        self.cell_start = ti.field(ti.i32, ncells + 1)
+
+    def to_numpy(self) -> dict[str, np.ndarray]:
+        names = ("x", "y", "u", "v", "mass", "ice_thickness", "concentration",
+                 "smoothing_length", "density")
+        return {k: getattr(self, k).to_numpy() for k in names}
+
+
+def lattice(nx: int, ny: int, dx: float, dy: float, per_cell: int,
+            mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of ``per_cell x per_cell`` particles in each water cell, on a regular
+    lattice (spacing dx/per_cell, dy/per_cell) offset half a spacing from the cell edges."""
+    n = per_cell
+    offs = (np.arange(n) + 0.5) / n
+    ci, cj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    if mask is not None:
+        keep = np.asarray(mask) != 0
+        ci, cj = ci[keep], cj[keep]
+    ci, cj = ci.ravel(), cj.ravel()
+    ox, oy = np.meshgrid(offs, offs, indexing="ij")
+    x = ((ci[:, None] + ox.ravel()[None, :]) * dx).ravel()
+    y = ((cj[:, None] + oy.ravel()[None, :]) * dy).ravel()
+    return x, y
