@@ -70,3 +70,23 @@ def require() -> dict:
     if not _state:
         raise BackendError("taichi_ice.init(arch=...) must be called before building a model")
     return dict(_state)
+
+
+def reset() -> None:
+    """Forget the backend (``ti.reset``): every field made so far becomes invalid.  For
+    test suites that run the same kernels on several backends in one process."""
+    if _state:
+        ti.reset()
+        _state.clear()
+
+
+def available(arch: str) -> bool:
+    """Whether Taichi can start ``arch`` here (probes by initialising it; resets after)."""
+    reset()
+    try:
+        init(arch)
+    except BackendError:
+        return False
+    finally:
+        reset()
+    return True

@@ -1,0 +1,105 @@
+"""Command line: ``taichi-ice run CASE.toml [--out DIR] [--arch A] [--set KEY=VALUE]...``.
+
+Every user error (bad case, bad option, unavailable backend) is one line on stderr and
+exit code 2, checked before any output directory is created; a run that goes non-finite
+stops with one line and exit code 3.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .backend import ARCHS, FP, BackendError
+from .config import ConfigError, load_case
+
+EXIT_USAGE, EXIT_RUNTIME = 2, 3
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (argparse prints usage as well)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="taichi-ice",
+                 description="Sea-ice dynamics with the modified particle-in-cell method.")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="run a case file")
+    run.add_argument("case", help="case file (TOML)")
+    run.add_argument("--out", help="run directory (default: runs/<case name>/)")
+    run.add_argument("--arch", default="cpu", choices=ARCHS, help="Taichi backend")
+    run.add_argument("--fp", choices=FP, help="float precision (default: f64 on cpu, "
+                                              "f32 on GPU backends)")
+    run.add_argument("--threads", type=int, help="CPU threads (cpu backend)")
+    run.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="KEY=VALUE", help="override a case key, value as TOML "
+                                               "(e.g. --set wind.speed=20)")
+    ren = sub.add_parser("render", help="draw the pictures of a finished run again")
+    ren.add_argument("run_dir", help="run directory holding fields.nc")
+    return ap
+
+
+def _fail(message: str, code: int = EXIT_USAGE) -> int:
+    print(f"taichi-ice: error: {message}", file=sys.stderr)
+    return code
+
+
+def _cmd_run(args) -> int:
+    from . import backend
+    from .simulation import Simulation, SimulationError
+    try:
+        cfg = load_case(args.case, args.overrides)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    if args.threads is not None and args.threads < 1:
+        return _fail(f"--threads {args.threads}: allowed: an integer >= 1")
+    out = Path(args.out) if args.out else Path("runs") / cfg["case"]["name"]
+    if out.exists() and not out.is_dir():
+        return _fail(f"--out {out}: exists and is not a directory")
+    try:
+        backend.init(args.arch, args.fp, threads=args.threads)
+    except BackendError as exc:
+        return _fail(str(exc))
+    sim = Simulation(cfg, out)
+    try:
+        sim.run()
+    except SimulationError as exc:
+        return _fail(str(exc), EXIT_RUNTIME)
+    s = sim.summary
+    print(f"{cfg['case']['name']}: {s['steps']} steps, {s['particles']} particles, "
+          f"{s['wall_seconds']:.1f} s wall, {s['particle_steps_per_second']:.3g} "
+          f"particle-steps/s -> {out}")
+    return 0
+
+
+def _cmd_render(args) -> int:
+    import xarray as xr
+
+    from .config import tomllib
+
+    from .render import render_run
+    path = Path(args.run_dir) / "fields.nc"
+    if not path.is_file():
+        return _fail(f"{path}: not found; allowed: a run directory written by taichi-ice run")
+    try:
+        with xr.open_dataset(path) as ds:
+            ds = ds.load()
+        cfg = load_case(tomllib.loads(ds.attrs["configuration"]))
+    except (OSError, KeyError, ValueError) as exc:
+        return _fail(f"{path}: not a taichi_ice output file ({exc})")
+    for p in render_run(ds, cfg, Path(args.run_dir)):
+        print(p)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"run": _cmd_run, "render": _cmd_render}[args.command](args)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

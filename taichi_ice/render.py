@@ -1,0 +1,116 @@
+"""Pictures without a display (matplotlib's Agg backend).
+
+``thickness_NNNN.png``: the mean-thickness map with velocity arrows at each output time
+(Fig. 3 of the paper); ``profile.png``: for a ridging case (drag along x, no Coriolis),
+the width-averaged thickness at several times against the analytic ridge of Eq. (21)
+(Fig. 2).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .analytic import ridge_profile  # noqa: E402
+
+
+def is_ridging_case(cfg: dict) -> bool:
+    """Closed basin, uniform ice, drag along x only and no Coriolis: Eq. (21) applies."""
+    def along_x(speed, direction):
+        return speed == 0.0 or abs(math.cos(math.radians(direction))) < 1e-9
+    return (cfg["physics"]["coriolis"] == 0.0
+            and along_x(cfg["wind"]["speed"], cfg["wind"]["direction"])
+            and along_x(cfg["current"]["speed"], cfg["current"]["direction"])
+            and (cfg["wind"]["speed"] > 0.0 or cfg["current"]["speed"] > 0.0))
+
+
+def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
+    x, y = ds["x"].values / 1000.0, ds["y"].values / 1000.0
+    h = ds["thickness"].isel(time=index).values
+    u, v = ds["u"].isel(time=index).values, ds["v"].isel(time=index).values
+    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
+    vmax = max(float(np.nanmax(ds["thickness"].values)), 1e-6)
+    pc = ax.pcolormesh(x, y, h, shading="nearest", cmap="Blues_r", vmin=0.0, vmax=vmax)
+    fig.colorbar(pc, ax=ax, label="mean ice thickness (m)")
+    step = max(1, int(round(max(len(x), len(y)) / 25)))
+    sl = (slice(None, None, step), slice(None, None, step))
+    speed = np.hypot(u, v)
+    if np.nanmax(speed) > 0:
+        ax.quiver(x[::step], y[::step], u[sl], v[sl], color="tab:red", scale_units="width",
+                  scale=max(float(np.nanmax(speed)) * 20, 1e-9), width=0.003)
+    t = float(ds["time"].values[index])
+    ax.set_title(f"{title}  t = {t / 3600:.2f} h  (max |v| {np.nanmax(speed):.3f} m/s)")
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def ridge_figure(ds, cfg: dict, path: Path) -> dict:
+    """Width-averaged thickness at up to six times against Eq. (21); returns the
+    figures of merit of the last time (see :func:`ridge_metrics`)."""
+    x = ds["x"].values
+    ana, edge = ridge_profile(cfg, x)
+    xf = np.linspace(0.0, cfg["domain"]["length_x"], 2001)
+    anaf, _ = ridge_profile(cfg, xf)
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=100)
+    nt = ds.sizes["time"]
+    picks = sorted(set(np.linspace(0, nt - 1, min(nt, 6)).round().astype(int)))
+    for k in picks:
+        prof = ds["thickness"].isel(time=k).mean("y").values
+        ax.plot(x / 1000.0, prof, lw=1.2, label=f"t = {ds['time'].values[k] / 3600:.1f} h")
+    ax.plot(xf / 1000.0, anaf, "k--", lw=1.5, label="Eq. (21)")
+    metrics = ridge_metrics(ds, cfg)
+    ax.set_title(f"width-averaged thickness; final L2 {metrics['relative_l2']:.1%}, "
+                 f"wall {metrics['wall_model']:.3f} m vs {metrics['wall_analytic']:.3f} m")
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("mean ice thickness (m)")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return metrics
+
+
+def ridge_metrics(ds, cfg: dict, index: int = -1) -> dict:
+    """Relative L2 of the width-averaged thickness against Eq. (21) over the ridge
+    (leaving out the two cells nearest the analytic edge), the model's edge (first cell,
+    from the upwind side, above half the initial thickness) and the wall values."""
+    x = ds["x"].values
+    dx = x[1] - x[0]
+    prof = ds["thickness"].isel(time=index).mean("y").values
+    ana, edge = ridge_profile(cfg, x)
+    sel = (ana > 0) & (np.abs(x - edge) > 2 * dx)
+    l2 = float(np.sqrt(np.sum((prof[sel] - ana[sel]) ** 2) / np.sum(ana[sel] ** 2)))
+    half = 0.5 * cfg["ice"]["thickness"] * cfg["ice"]["concentration"]
+    east = ana[-1] >= ana[0]
+    order = np.arange(len(x)) if east else np.arange(len(x))[::-1]
+    above = order[prof[order] > half]
+    model_edge = float(x[above[0]] - (dx / 2 if east else -dx / 2)) if above.size else math.nan
+    wall = -1 if east else 0
+    return {"relative_l2": l2, "edge_model": model_edge, "edge_analytic": float(edge),
+            "wall_model": float(prof[wall]), "wall_analytic": float(ana[wall])}
+
+
+def render_run(ds, cfg: dict, out: Path) -> list[Path]:
+    """All pictures of a run into ``out``; returns their paths."""
+    out = Path(out)
+    paths = []
+    name = cfg["case"]["name"]
+    for k in range(ds.sizes["time"]):
+        p = out / f"thickness_{k:04d}.png"
+        thickness_map(ds, k, p, title=name)
+        paths.append(p)
+    if is_ridging_case(cfg):
+        p = out / "profile.png"
+        ridge_figure(ds, cfg, p)
+        paths.append(p)
+    return paths

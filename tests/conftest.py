@@ -1,0 +1,52 @@
+"""Test fixtures: the Taichi backend is a session parameter.
+
+Kernel tests take the ``arch`` fixture and run once per backend in ``TAICHI_ICE_TEST_ARCHS``
+(default ``cpu,vulkan``); pytest groups them by backend, re-initialising Taichi between
+groups.  Where no Vulkan driver exists the vulkan group is skipped with the reason --
+except under CI (``CI`` set), where a missing driver is a failure.
+Tests that only need some backend take ``cpu_arch``.
+"""
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from taichi_ice import backend  # noqa: E402
+
+ARCHS = [a for a in os.environ.get("TAICHI_ICE_TEST_ARCHS", "cpu,vulkan").split(",") if a]
+_available: dict[str, bool] = {}
+
+
+def _start(arch: str) -> str:
+    if arch not in _available:
+        _available[arch] = backend.available(arch)
+    if not _available[arch]:
+        msg = f"no {arch} driver on this machine (for vulkan: apt-get install mesa-vulkan-drivers libvulkan1)"
+        if os.environ.get("CI"):
+            pytest.fail(msg + "; CI must run the vulkan tests")
+        pytest.skip(msg)
+    state = backend.current()
+    if state.get("arch") != arch or state.get("fp") != backend.default_fp(arch):
+        backend.reset()
+        backend.init(arch)
+    return arch
+
+
+@pytest.fixture(scope="session", params=ARCHS)
+def arch(request):
+    return _start(request.param)
+
+
+@pytest.fixture
+def cpu_arch():
+    return _start("cpu")
+
+
+@pytest.fixture
+def fp_tol(arch):
+    """Round-off scale of the backend's default precision."""
+    return 1e-12 if backend.default_fp(arch) == "f64" else 2e-6
