@@ -7,8 +7,11 @@ stops with one line and exit code 3.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
+
+os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")   # keep stdout for results
 
 from .backend import ARCHS, FP, BackendError
 from .config import ConfigError, load_case
@@ -18,7 +21,8 @@ EXIT_USAGE, EXIT_RUNTIME = 2, 3
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2 (argparse prints usage as well)
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+        message = message.replace(" (choose from ", "; allowed: ").rstrip(")")
+        self.exit(EXIT_USAGE, f"taichi-ice: error: {message}\n")
 
 
 def _parser() -> argparse.ArgumentParser:

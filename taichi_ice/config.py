@@ -179,9 +179,12 @@ def _parse_override(item: str) -> tuple[str, str, Any]:
     if len(parts) != 2 or not all(parts):
         raise ConfigError(f"--set '{item}': the key must be SECTION.NAME, e.g. wind.speed")
     section, name = parts
-    if section not in SCHEMA or name not in SCHEMA[section]:
-        raise ConfigError(f"--set '{item}': unknown key '{path}'; known keys: "
-                          + ", ".join(f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]))
+    if section not in SCHEMA:
+        raise ConfigError(f"--set '{item}': unknown section '{section}'; allowed: "
+                          + ", ".join(SCHEMA))
+    if name not in SCHEMA[section]:
+        raise ConfigError(f"--set '{item}': unknown key '{path}'; allowed in [{section}]: "
+                          + ", ".join(SCHEMA[section]))
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:

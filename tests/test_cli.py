@@ -1,0 +1,119 @@
+"""The command line: bad inputs get one line, exit code 2, no traceback, no output."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CASE = ROOT / "cases" / "ridging.toml"
+
+
+def cli(*args, cwd):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "taichi_ice", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def write(tmp_path, text, name="case.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+GOOD = CASE.read_text()
+
+BAD = {
+    "missing file": (["run", "nope.toml"], "nope.toml"),
+    "unknown --arch": (["run", str(CASE), "--arch", "tpu"], "tpu"),
+    "--set without =": (["run", str(CASE), "--set", "wind.speed"], "KEY=VALUE"),
+    "--set unknown key": (["run", str(CASE), "--set", "wind.spead=3"], "wind.spead"),
+    "--set bad value": (["run", str(CASE), "--set", "time.dt=fast"], "time.dt"),
+    "dt <= 0": (["run", str(CASE), "--set", "time.dt=0"], "time.dt"),
+    "negative thickness": (["run", str(CASE), "--set", "ice.thickness=-0.1"], "ice.thickness"),
+    "concentration > 1": (["run", str(CASE), "--set", "ice.concentration=1.5"],
+                          "ice.concentration"),
+    "concentration < 0": (["run", str(CASE), "--set", "ice.concentration=-0.5"],
+                          "ice.concentration"),
+    "grid does not divide": (["run", str(CASE), "--set", "grid.dx=300"], "grid.dx"),
+    "particles per cell < 1": (["run", str(CASE), "--set", "particles.per_cell=0"],
+                               "particles.per_cell"),
+    "NaN": (["run", str(CASE), "--set", "wind.speed=nan"], "wind.speed"),
+    "wrong type": (["run", str(CASE), "--set", 'wind.speed="fast"'], "wind.speed"),
+    "unknown choice": (["run", str(CASE), "--set", "physics.strength=magic"],
+                       "physics.strength"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, name):
+    args, needle = BAD[name]
+    r = cli(*args, "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    assert needle in lines[0]
+    assert "allowed" in lines[0] or "expected" in lines[0] or "not found" in lines[0]
+    assert not (tmp_path / "out").exists()
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[domain\nlength_x = 1", "malformed TOML"),
+    ("[domain]\nlength_z = 1.0\n", "domain.length_z"),
+    ("[weather]\nx = 1\n", "weather"),
+    ("[time]\ndt = -9.0\n", "time.dt"),
+    ("[ice]\nthickness = -1.0\n", "ice.thickness"),
+    ("[ice]\nconcentration = 2.0\n", "ice.concentration"),
+    ("[grid]\ndx = 333.0\n", "grid.dx"),
+    ("[particles]\nper_cell = 0\n", "particles.per_cell"),
+    ("[particles]\nper_cell = 1.5\n", "particles.per_cell"),
+    ("[wind]\nspeed = nan\n", "wind.speed"),
+    ("[wind]\nspeed = \"strong\"\n", "wind.speed"),
+    ("[time]\ndt = inf\n", "time.dt"),
+])
+def test_bad_case_file(tmp_path, text, needle):
+    case = write(tmp_path, text)
+    r = cli("run", str(case), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and str(case) in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_run_writes_outputs(tmp_path):
+    """A short run of the ridging case: files, variables, units, summary."""
+    import xarray as xr
+    r = cli("run", str(CASE), "--set", "time.duration=900", "--set", "output.interval=450",
+            cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "runs" / "ridging"
+    with xr.open_dataset(out / "fields.nc") as ds:
+        assert list(ds["time"].values) == [0.0, 450.0, 900.0]
+        for name in ("thickness", "ice_thickness", "concentration", "u", "v"):
+            assert ds[name].dims == ("time", "y", "x")
+            assert ds[name].attrs["units"]
+        assert ds["thickness"].attrs["standard_name"] == "sea_ice_thickness"
+        assert ds["concentration"].attrs["standard_name"] == "sea_ice_area_fraction"
+        assert ds.sizes["x"] == 50 and ds.sizes["y"] == 50
+        assert float(ds["x"][0]) == 200.0
+    with xr.open_dataset(out / "particles.nc") as ps:
+        assert ps.sizes["particle"] == 10000
+        for name in ("x", "y", "u", "v", "mass", "ice_thickness", "concentration",
+                     "smoothing_length"):
+            assert name in ps
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("steps", "particles", "simulated_seconds", "wall_seconds",
+                "particle_steps_per_second", "mass_initial", "mass_final", "arch",
+                "taichi_version"):
+        assert key in summary
+    assert summary["steps"] == 100 and summary["simulated_seconds"] == 900.0
+    assert summary["mass_final"] == summary["mass_initial"]
+    assert (out / "thickness_0000.png").is_file() and (out / "profile.png").is_file()
+    # pictures can be drawn again from the run directory alone
+    r2 = cli("render", str(out), cwd=tmp_path)
+    assert r2.returncode == 0, r2.stderr
