@@ -74,7 +74,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "per_cell": Key(int, 2, "", lo=1, hi=16, doc="n for n x n particles per cell"),
         "smoothing_factor": Key(float, 1.0, "", lo=0.5, hi=3.0,
                                 doc="initial SPH smoothing length l0 in particle spacings"),
-        "smoothing_min": Key(float, 0.5, "", lo=0.05, hi=1.0,
+        "smoothing_min": Key(float, 1.0, "", lo=0.05, hi=1.0,
                              doc="lower bound of l / l0 (Eq. 18 kept from collapsing)"),
         "smoothing_max": Key(float, 2.0, "", lo=1.0, hi=10.0, doc="upper bound of l / l0"),
     },

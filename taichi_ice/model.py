@@ -126,7 +126,8 @@ class Model:
 
         npc = cfg["particles"]["per_cell"]
         x, y = lattice(nx, ny, dx, dy, npc, mask)
-        self.particles = p = Particles(len(x), nx * ny)
+        split = 2                                                 # SPH bins per cell
+        self.particles = p = Particles(len(x), (split * nx, split * ny), (dx / split, dy / split))
         h0, n0 = cfg["ice"]["thickness"], cfg["ice"]["concentration"]
         rho = self.phys.rho_ice
         sx, sy = dx / npc, dy / npc

@@ -13,10 +13,14 @@ import taichi as ti
 
 @ti.data_oriented
 class Particles:
-    """Particle state for ``n`` particles on a grid of ``ncells`` cells."""
+    """Particle state for ``n`` particles; cell lists on ``bins = (nbx, nby)`` bins of
+    ``bin_size = (dx, dy)`` metres."""
 
-    def __init__(self, n: int, ncells: int):
+    def __init__(self, n: int, bins: tuple[int, int], bin_size: tuple[float, float]):
         self.n = int(n)
+        self.nbx, self.nby = int(bins[0]), int(bins[1])
+        self.bin_dx, self.bin_dy = float(bin_size[0]), float(bin_size[1])
+        nbins = self.nbx * self.nby
         shape = (self.n,)
         self.x, self.y, self.u, self.v = (ti.field(float, shape) for _ in range(4))
         self.mass = ti.field(float, shape)                  # kg
@@ -30,8 +34,8 @@ class Particles:
         self.slot = ti.field(ti.i32, shape)
         self.order = ti.field(ti.i32, shape)
         self.sorted_x, self.sorted_y, self.sorted_mass = (ti.field(float, shape) for _ in range(3))
-        self.cell_count = ti.field(ti.i32, ncells)
-        self.cell_start = ti.field(ti.i32, ncells + 1)
+        self.cell_count = ti.field(ti.i32, nbins)
+        self.cell_start = ti.field(ti.i32, nbins + 1)
 
     def to_numpy(self) -> dict[str, np.ndarray]:
         names = ("x", "y", "u", "v", "mass", "ice_thickness", "concentration",

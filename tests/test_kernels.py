@@ -63,6 +63,24 @@ def _gauss_kernel(r2: ti.template(), out: ti.template(), l: float):
         out[k] = funcs.gaussian(r2[k], l)
 
 
+@ti.kernel
+def _exp_kernel(q: ti.template(), out: ti.template()):
+    for k in q:
+        out[k] = funcs.exp_neg(q[k])
+
+
+def test_fast_exp_matches_numpy(arch, fp_tol):
+    q = np.concatenate([np.linspace(0.0, 12.0, 5001), [30.0, 80.0, 700.0, 1e4]])
+    qf, out = ti.field(float, len(q)), ti.field(float, len(q))
+    qf.from_numpy(q)
+    _exp_kernel(qf, out)
+    got, ref = out.to_numpy(), np.exp(-q)
+    rel = 3e-10 if fp_tol < 1e-9 else 3e-7
+    small = ref > 1e-30
+    np.testing.assert_allclose(got[small], ref[small], rtol=rel)
+    assert np.all(got[~small] < 1e-30) and np.all(got >= 0.0)
+
+
 def test_gaussian_kernel_integrates_to_one(arch, fp_tol):
     """Eq. (7) with its 1/(pi l^2): the numerical integral over the plane is one."""
     l = 150.0
@@ -229,7 +247,8 @@ def test_sph_density_matches_brute_force(arch, fp_tol):
                 r2 = (x[k] - xi) ** 2 + (y[k] - yi) ** 2
                 ref[k] += np.sum(np.where(r2 < rc * rc, mass * np.exp(-r2 / l[k] ** 2), 0.0))
         ref[k] /= math.pi * l[k] ** 2
-    np.testing.assert_allclose(got, ref, rtol=max(1e-11, 50 * fp_tol))
+    # the kernels' exp is a polynomial good to 3e-10 (f64) / 2e-7 (f32), see funcs.exp_neg
+    np.testing.assert_allclose(got, ref, rtol=1e-9 if fp_tol < 1e-9 else 1e-5)
 
 
 def test_cell_lists_hold_every_particle_once(arch):
@@ -243,8 +262,8 @@ def test_cell_lists_hold_every_particle_once(arch):
     order, start = p.order.to_numpy(), p.cell_start.to_numpy()
     assert sorted(order) == list(range(p.n))
     x, y = p.x.to_numpy(), p.y.to_numpy()
-    cell = (np.floor(y / 400.0) * 20 + np.floor(x / 400.0)).astype(int)
-    for c in range(0, 300, 7):
+    cell = (np.floor(y / p.bin_dy) * p.nbx + np.floor(x / p.bin_dx)).astype(int)
+    for c in range(0, p.nbx * p.nby, 7):
         assert sorted(order[start[c]:start[c + 1]]) == sorted(np.flatnonzero(cell == c))
 
 
@@ -270,7 +289,7 @@ def test_thickness_concentration_and_ridging_cap(arch, fp_tol):
             np.testing.assert_allclose(conc, 1.0)
             np.testing.assert_allclose(h, dens / 910.0, rtol=10 * fp_tol)
         l0 = p.smoothing_length0.to_numpy()
-        expect_l = np.clip(l0 * np.sqrt(910.0 * 0.5 / dens), 0.5 * l0, 2.0 * l0)
+        expect_l = np.clip(l0 * np.sqrt(910.0 * 0.5 / dens), m.phys.l_min * l0, m.phys.l_max * l0)
         np.testing.assert_allclose(p.smoothing_length.to_numpy(), expect_l, rtol=10 * fp_tol)
         # volume of each particle is exact: N h_i m / M = m / rho_i
         np.testing.assert_allclose(conc * h * p.mass.to_numpy() / dens,

@@ -1,7 +1,7 @@
 """Cell lists, SPH density and the particles' thickness and concentration (Eq. 17-20).
 
-Particles are binned into the grid's cells by a counting sort (histogram, prefix sum,
-scatter).  The density of particle k (Eq. 17) sums the Gaussian of its own smoothing
+Particles are binned by a counting sort (histogram, prefix sum, scatter) into bins of
+half a grid cell, and copies of their positions and masses are stored in bin order.  The density of particle k (Eq. 17) sums the Gaussian of its own smoothing
 length over the neighbours within ``cutoff * l_k``; near a wall the neighbours' mirror
 images across it are added, so the sum does not miss the ice beyond the wall (the ridge
 peaks there).  Eq. (18) then updates l, bounded to [min, max] * l0 so that it can neither
@@ -12,28 +12,30 @@ import math
 
 import taichi as ti
 
+from .funcs import exp_neg
+
 CUTOFF = 3.0   # the SPH sum is truncated at 3 l: exp(-9) = 1.2e-4 of the peak
 
 
 @ti.func
-def cell_index(g: ti.template(), x, y):
-    i = ti.min(ti.max(int(x / g.dx), 0), g.nx - 1)
-    j = ti.min(ti.max(int(y / g.dy), 0), g.ny - 1)
-    return j * g.nx + i
+def bin_index(p: ti.template(), x, y):
+    i = ti.min(ti.max(int(x / p.bin_dx), 0), p.nbx - 1)
+    j = ti.min(ti.max(int(y / p.bin_dy), 0), p.nby - 1)
+    return j * p.nbx + i
 
 
 @ti.func
 def bin_stage(g: ti.template(), p: ti.template()):
-    """Counting sort of the particles by cell: ``order[cell_start[c]:cell_start[c+1]]``
-    are the particles in cell c (c = j * nx + i)."""
+    """Counting sort of the particles by bin: ``order[cell_start[c]:cell_start[c+1]]``
+    are the particles in bin c (c = j * nbx + i)."""
     for c in p.cell_count:
         p.cell_count[c] = 0
     for k in range(p.n):
-        c = cell_index(g, p.x[k], p.y[k])
+        c = bin_index(p, p.x[k], p.y[k])
         p.cell[k] = c
         p.slot[k] = ti.atomic_add(p.cell_count[c], 1)
     ti.loop_config(serialize=True)
-    for c in range(g.nx * g.ny):
+    for c in range(p.nbx * p.nby):
         if c == 0:
             p.cell_start[0] = 0
         p.cell_start[c + 1] = p.cell_start[c] + p.cell_count[c]
@@ -46,19 +48,41 @@ def bin_stage(g: ti.template(), p: ti.template()):
 
 
 @ti.func
-def image(xj, x, length, rc, which: ti.template()):
-    """Coordinate of neighbour ``xj`` (which = 0), or of its mirror image across the wall
-    at 0 (1) or at ``length`` (2); ``ok`` says whether that image is wanted for a particle
-    at ``x`` with cutoff ``rc``."""
-    xi = xj
+def disc_sum(p: ti.template(), xq, yq, rc, inv_l2):
+    """sum_j m_j exp(-|r_q - r_j|^2 / l^2) over the particles within rc of (xq, yq)."""
+    rc2 = rc * rc
+    s = 0.0
+    j0 = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
+    j1 = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
+    for j in range(j0, j1 + 1):
+        # only the part of bin row j within rc (a disc, not a square)
+        gap = ti.max(0.0, ti.max(j * p.bin_dy - yq, yq - (j + 1) * p.bin_dy))
+        half = ti.sqrt(ti.max(rc2 - gap * gap, 0.0))
+        i0 = ti.max(int(ti.floor((xq - half) / p.bin_dx)), 0)
+        i1 = ti.min(int(ti.floor((xq + half) / p.bin_dx)), p.nbx - 1)
+        if i1 >= i0:
+            # bins i0..i1 of row j are consecutive in the list: one run of particles
+            for q in range(p.cell_start[j * p.nbx + i0], p.cell_start[j * p.nbx + i1 + 1]):
+                r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
+                if r2 < rc2:
+                    s += p.sorted_mass[q] * exp_neg(r2 * inv_l2)
+    return s
+
+
+@ti.func
+def reflection(x, length, rc, which: ti.template()):
+    """The query point itself (which = 0) or its mirror across the wall at 0 (1) or at
+    ``length`` (2), and whether that mirror is within rc of the basin.  Summing around
+    the mirrored query point is the same as summing the mirror images of the particles."""
+    xq = x
     ok = True
     if ti.static(which == 1):
-        xi = -xj
+        xq = -x
         ok = x < rc
     elif ti.static(which == 2):
-        xi = 2.0 * length - xj
+        xq = 2.0 * length - x
         ok = x > length - rc
-    return xi, ok
+    return xq, ok
 
 
 @ti.func
@@ -68,30 +92,15 @@ def density_stage(g: ti.template(), p: ti.template(), phys: ti.template()):
     for k in range(p.n):
         x, y, l = p.x[k], p.y[k], p.smoothing_length[k]
         rc = CUTOFF * l
-        rc2 = rc * rc
-        i0 = ti.max(int(ti.floor((x - rc) / g.dx)), 0)
-        i1 = ti.min(int(ti.floor((x + rc) / g.dx)), g.nx - 1)
-        j0 = ti.max(int(ti.floor((y - rc) / g.dy)), 0)
-        j1 = ti.min(int(ti.floor((y + rc) / g.dy)), g.ny - 1)
         inv_l2 = 1.0 / (l * l)
-        near_wall = x < rc or y < rc or x > g.length_x - rc or y > g.length_y - rc
         s = 0.0
-        for j in range(j0, j1 + 1):
-            # cells i0..i1 of row j are consecutive in the cell list: one run of particles
-            for q in range(p.cell_start[j * g.nx + i0], p.cell_start[j * g.nx + i1 + 1]):
-                xn, yn, mn = p.sorted_x[q], p.sorted_y[q], p.sorted_mass[q]
-                r2 = (x - xn) ** 2 + (y - yn) ** 2
-                if r2 < rc2:
-                    s += mn * ti.exp(-r2 * inv_l2)
-                if near_wall:                          # mirror images across the walls
-                    for mx, my in ti.static(ti.ndrange(3, 3)):
-                        if ti.static(mx + my > 0):
-                            xi, okx = image(xn, x, g.length_x, rc, mx)
-                            yi, oky = image(yn, y, g.length_y, rc, my)
-                            if okx and oky:
-                                r2m = (x - xi) ** 2 + (y - yi) ** 2
-                                if r2m < rc2:
-                                    s += mn * ti.exp(-r2m * inv_l2)
+        for mx in ti.static(range(3)):
+            xq, okx = reflection(x, g.length_x, rc, mx)
+            if okx:
+                for my in ti.static(range(3)):
+                    yq, oky = reflection(y, g.length_y, rc, my)
+                    if oky:
+                        s += disc_sum(p, xq, yq, rc, inv_l2)
         dens = s * inv_l2 / math.pi                                   # Eq. (17)
         p.density[k] = dens
         # Eq. (18), bounded
