@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")   # keep stdout for results
+os.environ.setdefault("TI_LOG_LEVEL", "warn")
 
 from .backend import ARCHS, FP, BackendError
 from .config import ConfigError, load_case

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import taichi as ti
 
+SERIAL_CELLS = 16384   # grids up to 128 x 128 run their grid loops serially on the CPU
+
 
 @ti.data_oriented
 class Grid:
@@ -26,6 +28,11 @@ class Grid:
         self.nx, self.ny = int(nx), int(ny)
         self.dx, self.dy = float(dx), float(dy)
         self.length_x, self.length_y = self.nx * self.dx, self.ny * self.dy
+        # A parallel loop costs ~15 us to dispatch on the CPU backend: grid loops of small
+        # grids run serially there (compile-time choice; never on GPU backends).
+        from . import backend
+        self.serial = (backend.current().get("arch") == "cpu"
+                       and self.nx * self.ny <= SERIAL_CELLS)
         cells, ufaces, vfaces = (nx, ny), (nx + 1, ny), (nx, ny + 1)
         self.mask = ti.field(ti.i32, cells)              # 1 water, 0 land
         self.umask = ti.field(ti.i32, ufaces)            # 1 where U is free

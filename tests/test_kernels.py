@@ -52,7 +52,7 @@ def test_gaussian_weights_match_numpy(arch, fp_tol):
     wf = np.exp(-(((bf[:, None] + offs) * d - xs[:, None]) / l) ** 2)
     np.testing.assert_array_equal(base_c.to_numpy(), bc)
     np.testing.assert_array_equal(base_f.to_numpy(), bf)
-    tol = max(fp_tol * 10, 1e-13)
+    tol = max(fp_tol * 10, 2e-9)   # one polynomial exp per axis (funcs.exp_neg, 3e-10)
     np.testing.assert_allclose(out_c.to_numpy(), wc / wc.sum(1, keepdims=True), rtol=tol, atol=tol)
     np.testing.assert_allclose(out_f.to_numpy(), wf / wf.sum(1, keepdims=True), rtol=tol, atol=tol)
 
@@ -75,9 +75,12 @@ def test_fast_exp_matches_numpy(arch, fp_tol):
     qf.from_numpy(q)
     _exp_kernel(qf, out)
     got, ref = out.to_numpy(), np.exp(-q)
-    rel = 3e-10 if fp_tol < 1e-9 else 3e-7
+    # f64: the degree-8 polynomial's 3e-10; f32: the polynomial's 1.2e-7 plus the f32
+    # rounding of q itself, which costs ~q * 1.2e-7 relative in any exp(-q)
+    rel = 3e-10 if fp_tol < 1e-9 else 2.5e-7 * (1.0 + q)
     small = ref > 1e-30
-    np.testing.assert_allclose(got[small], ref[small], rtol=rel)
+    err = np.abs(got / np.where(small, ref, 1.0) - 1.0)
+    assert np.all(err[small] <= np.broadcast_to(rel, q.shape)[small])
     assert np.all(got[~small] < 1e-30) and np.all(got >= 0.0)
 
 

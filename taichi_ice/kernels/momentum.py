@@ -48,6 +48,7 @@ def _ubar(g: ti.template(), field: ti.template(), i, j):
 def u_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
     """Implicit U along the x-lines (rows) of one colour: rows j = parity, parity+2, ..."""
     nf = g.nx + 1
+    ti.loop_config(serialize=g.serial)
     for jj in range((g.ny + 1 - parity) // 2):
         j = 2 * jj + parity
         for i in range(nf):
@@ -109,6 +110,7 @@ def u_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
 def v_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
     """Implicit V along the y-lines (columns) of one colour: columns i = parity, parity+2."""
     nf = g.ny + 1
+    ti.loop_config(serialize=g.serial)
     for ii in range((g.nx + 1 - parity) // 2):
         i = 2 * ii + parity
         for j in range(nf):
@@ -168,9 +170,11 @@ def v_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
 @ti.func
 def save_old_stage(g: ti.template()):
     """Keep the velocities at the start of the half-step (backward Euler's U^n)."""
-    for i, j in g.u:
+    ti.loop_config(serialize=g.serial)
+    for i, j in ti.ndrange(g.nx + 1, g.ny):
         g.u_old[i, j] = g.u[i, j]
-    for i, j in g.v:
+    ti.loop_config(serialize=g.serial)
+    for i, j in ti.ndrange(g.nx, g.ny + 1):
         g.v_old[i, j] = g.v[i, j]
 
 

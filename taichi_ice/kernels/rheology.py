@@ -86,7 +86,8 @@ def corner_shear(g: ti.template(), i, j):
 @ti.func
 def viscosities_stage(g: ti.template(), law: ti.template(), phys: ti.template()):
     """Eq. (3-4) at the cell centres from the current velocities; eta at the corners."""
-    for i, j in g.zeta:
+    ti.loop_config(serialize=g.serial)
+    for i, j in ti.ndrange(g.nx, g.ny):
         zeta, eta, press, div = 0.0, 0.0, 0.0, 0.0
         if g.mask[i, j] == 1:
             e11 = (g.u[i + 1, j] - g.u[i, j]) / g.dx
@@ -107,7 +108,8 @@ def viscosities_stage(g: ti.template(), law: ti.template(), phys: ti.template())
         g.eta[i, j] = eta
         g.pressure[i, j] = press
         g.divergence[i, j] = div
-    for i, j in g.eta_corner:
+    ti.loop_config(serialize=g.serial)
+    for i, j in ti.ndrange(g.nx + 1, g.ny + 1):
         e = 0.0
         if 0 < i < g.nx and 0 < j < g.ny:
             e = 0.25 * (g.eta[i - 1, j - 1] + g.eta[i, j - 1] + g.eta[i - 1, j] + g.eta[i, j])

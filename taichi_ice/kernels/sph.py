@@ -28,7 +28,8 @@ def bin_index(p: ti.template(), x, y):
 def bin_stage(g: ti.template(), p: ti.template()):
     """Counting sort of the particles by bin: ``order[cell_start[c]:cell_start[c+1]]``
     are the particles in bin c (c = j * nbx + i)."""
-    for c in p.cell_count:
+    ti.loop_config(serialize=g.serial)
+    for c in range(p.nbx * p.nby):
         p.cell_count[c] = 0
     for k in range(p.n):
         c = bin_index(p, p.x[k], p.y[k])

@@ -13,7 +13,7 @@ import math
 
 import taichi as ti
 
-from .funcs import fold_cell, fold_face
+from .funcs import exp_neg, fold_cell, fold_face
 
 
 @ti.func
@@ -21,16 +21,17 @@ def _weights(r0, step: ti.template(), R: ti.template()):
     """Normalised exp(-(r0 + a*step)^2) for a = -R..R with one exponential: the factor
     exp(-r0^2) cancels in the normalisation, leaving exp(-2 r0 s)^a * exp(-a^2 s^2)."""
     w = ti.Vector.zero(float, 2 * R + 1)
-    q = ti.exp(-2.0 * r0 * step)
+    q = exp_neg(2.0 * r0 * step)                # |2 r0 s| <= s^2: no overflow
+    qi = 1.0 / q
     qa = 1.0
     for _ in ti.static(range(R)):
-        qa /= q                                 # q^(-R)
+        qa *= qi                                # q^(-R)
     s = 0.0
     for a in ti.static(range(2 * R + 1)):
         w[a] = qa * ti.static(math.exp(-((a - R) * step) ** 2))
         s += w[a]
         qa *= q
-    return w / s
+    return w * (1.0 / s)
 
 
 @ti.func
@@ -56,7 +57,8 @@ def p2g_stage(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.t
     Grid mass is ``sum m_k w / (dx dy)`` (exact), concentration is Eq. (9) with the
     particle areas ``m_k / M_k``, and the strength resultant is evaluated on the particles
     (where N is exact) and moved the same way."""
-    for i, j in g.mass:
+    ti.loop_config(serialize=g.serial)
+    for i, j in ti.ndrange(g.nx, g.ny):
         g.mass[i, j] = 0.0
         g.concentration[i, j] = 0.0
         g.strength_raw[i, j] = 0.0
@@ -71,24 +73,24 @@ def p2g_stage(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.t
             conc = area * p.concentration[k] * inv_area
             mass = m * inv_area
             strength = m * law.particle_factor(p.ice_thickness[k], p.concentration[k]) * inv_area
+            ix = ti.Vector([fold_cell(bx + a - g.rx, g.nx) for a in ti.static(range(2 * g.rx + 1))])
+            iy = ti.Vector([fold_cell(by + b - g.ry, g.ny) for b in ti.static(range(2 * g.ry + 1))])
             norm = 1.0
             if ti.static(g.has_land):
                 s = 0.0
                 for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-                    i = fold_cell(bx + a - g.rx, g.nx)
-                    j = fold_cell(by + b - g.ry, g.ny)
-                    s += wx[a] * wy[b] * g.mask[i, j]
+                    s += wx[a] * wy[b] * g.mask[ix[a], iy[b]]
                 norm = 1.0 / s if s > 0.0 else 0.0
             for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-                i = fold_cell(bx + a - g.rx, g.nx)
-                j = fold_cell(by + b - g.ry, g.ny)
+                i, j = ix[a], iy[b]
                 w = wx[a] * wy[b] * norm
                 if ti.static(g.has_land):
                     w *= g.mask[i, j]
                 g.mass[i, j] += w * mass
                 g.concentration[i, j] += w * conc
                 g.strength_raw[i, j] += w * strength
-    for i, j in g.mass:
+    ti.loop_config(serialize=g.serial)
+    for i, j in ti.ndrange(g.nx, g.ny):
         h = g.mass[i, j] / phys.rho_ice
         n = ti.min(g.concentration[i, j], 1.0)
         g.thickness[i, j] = h
@@ -102,10 +104,14 @@ def sample_u(g: ti.template(), x, y):
     bx, wx = face_weights(x, g.dx, g.kernel_width, g.rx)
     by, wy = cell_weights(y, g.dy, g.kernel_width, g.ry)
     s = 0.0
-    for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-        f, sign = fold_face(bx + a - g.rx, g.nx)
-        j = fold_cell(by + b - g.ry, g.ny)
-        s += wx[a] * wy[b] * sign * g.u[f, j]
+    if bx - g.rx >= 0 and bx + g.rx <= g.nx and by - g.ry >= 0 and by + g.ry < g.ny:
+        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):   # away from walls
+            s += wx[a] * wy[b] * g.u[bx + a - g.rx, by + b - g.ry]
+    else:
+        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+            f, sign = fold_face(bx + a - g.rx, g.nx)
+            j = fold_cell(by + b - g.ry, g.ny)
+            s += wx[a] * wy[b] * sign * g.u[f, j]
     return s
 
 
@@ -115,10 +121,14 @@ def sample_v(g: ti.template(), x, y):
     bx, wx = cell_weights(x, g.dx, g.kernel_width, g.rx)
     by, wy = face_weights(y, g.dy, g.kernel_width, g.ry)
     s = 0.0
-    for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-        i = fold_cell(bx + a - g.rx, g.nx)
-        f, sign = fold_face(by + b - g.ry, g.ny)
-        s += wx[a] * wy[b] * sign * g.v[i, f]
+    if bx - g.rx >= 0 and bx + g.rx < g.nx and by - g.ry >= 0 and by + g.ry <= g.ny:
+        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+            s += wx[a] * wy[b] * g.v[bx + a - g.rx, by + b - g.ry]
+    else:
+        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+            i = fold_cell(bx + a - g.rx, g.nx)
+            f, sign = fold_face(by + b - g.ry, g.ny)
+            s += wx[a] * wy[b] * sign * g.v[i, f]
     return s
 
 

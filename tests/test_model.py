@@ -1,0 +1,94 @@
+"""The whole half-step sequence on every backend: free drift, conservation, walls."""
+import numpy as np
+import pytest
+
+from taichi_ice.analytic import free_drift
+from taichi_ice.config import load_case
+from taichi_ice.model import Model
+
+
+def drift_case(concentration=0.6, **physics):
+    return load_case({
+        "domain": {"length_x": 40000.0, "length_y": 40000.0},
+        "grid": {"dx": 1000.0, "dy": 1000.0},
+        "time": {"dt": 30.0, "duration": 3600.0},
+        "ice": {"thickness": 0.5, "concentration": concentration},
+        "wind": {"speed": 12.0, "direction": 240.0},
+        "current": {"speed": 0.1, "direction": 20.0},
+        "physics": physics,
+    })
+
+
+@pytest.mark.parametrize("coriolis", [0.0, 1.46e-4])
+def test_free_drift_matches_drag_balance(arch, coriolis):
+    """Loose ice (N = 0.6: strength ~ 0.6^15, negligible) feels no internal force: after
+    spin-up (M / c_w ~ minutes) it drifts at the velocity that balances wind drag, water
+    drag and Coriolis.  (Compact ice would not: its N^15 pressure spreads it from the
+    upwind edge in a fast rarefaction wave.)"""
+    cfg = drift_case(coriolis=coriolis)
+    m = Model(cfg)
+    for _ in range(120):
+        m.step()
+    ue, ve = free_drift(cfg)
+    p = m.particles.to_numpy()
+    x0 = np.asarray(p["x"])
+    y0 = np.asarray(p["y"])
+    # the centre of the basin: the edge effects travel ~|v| t ~ 1 km in the hour
+    centre = (np.abs(x0 - 20000.0) < 8000.0) & (np.abs(y0 - 20000.0) < 8000.0)
+    assert centre.sum() > 500
+    np.testing.assert_allclose(p["u"][centre], ue, rtol=2e-4, atol=2e-5)
+    np.testing.assert_allclose(p["v"][centre], ve, rtol=2e-4, atol=2e-5)
+    u, v = m.grid.cell_velocity()
+    np.testing.assert_allclose(u[15:25, 15:25], ue, rtol=2e-4, atol=2e-5)
+    np.testing.assert_allclose(v[15:25, 15:25], ve, rtol=2e-4, atol=2e-5)
+
+
+def test_free_drift_speed_of_the_ridging_case():
+    """The spec's number: about 0.31 m/s for the 15 m/s wind of Test 1 (0.303 exactly)."""
+    cfg = load_case({"wind": {"speed": 15.0, "direction": 270.0}})
+    u, v = free_drift(cfg)
+    assert abs(u - 0.3029) < 5e-4 and abs(v) < 1e-12
+
+
+def test_mass_conserved_and_particles_stay_off_the_walls(arch, fp_tol):
+    """Ice driven into a corner for an hour: particle masses never change, the grid holds
+    the particles' mass, and no particle reaches a wall or piles onto another."""
+    cfg = drift_case(concentration=1.0, coriolis=0.0)
+    m = Model(cfg)
+    mass0 = m.particles.mass.to_numpy().copy()
+    for _ in range(240):
+        m.step()
+    p = m.particles.to_numpy()
+    np.testing.assert_array_equal(p["mass"], mass0)
+    total = mass0.sum()
+    assert abs(m.grid_mass() - total) <= max(1e-6, 50 * fp_tol) * total
+    assert p["x"].min() > 0.0 and p["x"].max() < 40000.0
+    assert p["y"].min() > 0.0 and p["y"].max() < 40000.0
+    # piled ice is thicker but bounded: the pressure stops it long before a pile-up
+    assert np.isfinite(p["ice_thickness"]).all()
+    assert p["ice_thickness"].max() < 5.0
+    assert p["concentration"].max() <= 1.0 + 1e-6
+    # no two particles collapse onto one point (the wall treatment keeps them apart)
+    xy = np.round(np.c_[p["x"], p["y"]], 3)
+    assert len(np.unique(xy, axis=0)) == len(xy)
+
+
+def test_ice_at_rest_stays_at_rest(arch):
+    """No wind, no current: uniform ice keeps its thickness and concentration (no sign
+    flip of Eq. 5 on noise, no ratchet of h_i)."""
+    cfg = load_case({"domain": {"length_x": 8000.0, "length_y": 8000.0},
+                     "time": {"dt": 9.0, "duration": 900.0}, "wind": {"speed": 0.0},
+                     "physics": {"mohr_coulomb": "switch"}})
+    m = Model(cfg)
+    speeds = []
+    for _ in range(4):
+        for _ in range(50):
+            m.step()
+        p = m.particles.to_numpy()
+        speeds.append(np.hypot(p["u"], p["v"]).max())
+    # SPH noise (~1e-4 in N, x15 in the strength) moves the ice by micrometres per
+    # second at most, and it does not grow (no sign flip, no ratchet)
+    assert max(speeds) < 1e-4, speeds
+    assert speeds[-1] <= 2 * max(speeds[:2]) + 1e-7, speeds
+    np.testing.assert_allclose(p["ice_thickness"], 0.2, rtol=2e-3)
+    np.testing.assert_allclose(p["concentration"], 1.0, rtol=2e-3)
