@@ -7,6 +7,10 @@ so a second :func:`init` with other settings is an error.
 """
 from __future__ import annotations
 
+import contextlib
+import io
+import os
+
 import taichi as ti
 
 ARCHS = ("cpu", "vulkan", "cuda", "metal")
@@ -48,10 +52,13 @@ def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -
                                f"process; cannot switch to {arch}/{fp}")
         return dict(_state)
     kwargs = dict(arch=getattr(ti, arch), default_fp=ti.f64 if fp == "f64" else ti.f32,
-                  default_ip=ti.i32, log_level=ti.WARN, offline_cache=True)
+                  default_ip=ti.i32, offline_cache=True)
+    if not os.environ.get("TI_LOG_LEVEL"):
+        kwargs["log_level"] = ti.WARN
     if threads and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
-    ti.init(**kwargs)
+    with contextlib.redirect_stdout(io.StringIO()):   # ti.init prints its arch to stdout
+        ti.init(**kwargs)
     got = ti.lang.impl.current_cfg().arch
     if got != getattr(ti, arch):
         ti.reset()

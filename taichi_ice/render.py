@@ -33,16 +33,21 @@ def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
     x, y = ds["x"].values / 1000.0, ds["y"].values / 1000.0
     h = ds["thickness"].isel(time=index).values
     u, v = ds["u"].isel(time=index).values, ds["v"].isel(time=index).values
+    conc = ds["concentration"].isel(time=index).values
     fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
+    ax.set_facecolor("0.85")                                # open water
     vmax = max(float(np.nanmax(ds["thickness"].values)), 1e-6)
-    pc = ax.pcolormesh(x, y, h, shading="nearest", cmap="Blues_r", vmin=0.0, vmax=vmax)
-    fig.colorbar(pc, ax=ax, label="mean ice thickness (m)")
+    ice = conc > 1e-3
+    pc = ax.pcolormesh(x, y, np.where(ice, h, np.nan), shading="nearest", cmap="viridis",
+                       vmin=0.0, vmax=vmax)
+    fig.colorbar(pc, ax=ax, label="mean ice thickness (m); grey: open water")
     step = max(1, int(round(max(len(x), len(y)) / 25)))
     sl = (slice(None, None, step), slice(None, None, step))
-    speed = np.hypot(u, v)
+    speed = np.where(ice, np.hypot(u, v), 0.0)
     if np.nanmax(speed) > 0:
-        ax.quiver(x[::step], y[::step], u[sl], v[sl], color="tab:red", scale_units="width",
-                  scale=max(float(np.nanmax(speed)) * 20, 1e-9), width=0.003)
+        ax.quiver(x[::step], y[::step], np.where(ice, u, 0.0)[sl], np.where(ice, v, 0.0)[sl],
+                  color="white", scale_units="width", width=0.003,
+                  scale=max(float(np.nanmax(speed)) * 20, 1e-9))
     t = float(ds["time"].values[index])
     ax.set_title(f"{title}  t = {t / 3600:.2f} h  (max |v| {np.nanmax(speed):.3f} m/s)")
     ax.set_xlabel("x (km)")
