@@ -133,18 +133,9 @@ class Model:
         sx, sy = dx / npc, dy / npc
         dens = rho * h0 * n0
         l0 = cfg["particles"]["smoothing_factor"] * math.sqrt(sx * sy)
-        full = np.ones(len(x))
-        p.x.from_numpy(x)
-        p.y.from_numpy(y)
-        p.u.from_numpy(0 * full)
-        p.v.from_numpy(0 * full)
-        p.mass.from_numpy(dens * sx * sy * full)
-        p.ice_thickness.from_numpy(h0 * full)
-        p.concentration.from_numpy(n0 * full)
-        p.density.from_numpy(dens * full)
-        p.density0.from_numpy(dens * full)
-        p.smoothing_length.from_numpy(l0 * full)
-        p.smoothing_length0.from_numpy(l0 * full)
+        p.put(x=x, y=y, u=0.0, v=0.0, mass=dens * sx * sy, ice_thickness=h0,
+              concentration=n0, density=dens, density0=dens, smoothing_length=l0,
+              smoothing_length0=l0)
         self.set_uniform_forcing(*wind_vector(cfg["wind"]["speed"], cfg["wind"]["direction"]),
                                  *current_vector(cfg["current"]["speed"],
                                                  cfg["current"]["direction"]))

@@ -37,6 +37,13 @@ class Particles:
         self.cell_count = ti.field(ti.i32, nbins)
         self.cell_start = ti.field(ti.i32, nbins + 1)
 
+    def put(self, **values) -> None:
+        """Set particle fields from arrays or scalars, cast to the fields' precision."""
+        for name, value in values.items():
+            field = getattr(self, name)
+            dtype = np.float64 if field.dtype == ti.f64 else np.float32
+            field.from_numpy(np.broadcast_to(np.asarray(value, dtype=dtype), (self.n,)).copy())
+
     def to_numpy(self) -> dict[str, np.ndarray]:
         names = ("x", "y", "u", "v", "mass", "ice_thickness", "concentration",
                  "smoothing_length", "density")

@@ -45,7 +45,8 @@ def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
     sl = (slice(None, None, step), slice(None, None, step))
     speed = np.where(ice, np.hypot(u, v), 0.0)
     if np.nanmax(speed) > 0:
-        ax.quiver(x[::step], y[::step], np.where(ice, u, 0.0)[sl], np.where(ice, v, 0.0)[sl],
+        ax.quiver(x[::step], y[::step], np.ma.masked_where(~ice, u)[sl],
+                  np.ma.masked_where(~ice, v)[sl],
                   color="white", scale_units="width", width=0.003,
                   scale=max(float(np.nanmax(speed)) * 20, 1e-9))
     t = float(ds["time"].values[index])

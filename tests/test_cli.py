@@ -117,3 +117,26 @@ def test_run_writes_outputs(tmp_path):
     # pictures can be drawn again from the run directory alone
     r2 = cli("render", str(out), cwd=tmp_path)
     assert r2.returncode == 0, r2.stderr
+
+
+def test_vulkan_matches_cpu(tmp_path):
+    """The ridging case for 30 min on vulkan (f32) and on cpu (f64): the same fields to
+    f32 accuracy -- measured ~6e-5 of the maxima, bounded here at 1e-3."""
+    import numpy as np
+    import xarray as xr
+    from conftest import _start
+    _start("vulkan")        # skips (or fails under CI) without a Vulkan driver
+    runs = {}
+    for arch in ("cpu", "vulkan"):
+        r = cli("run", str(CASE), "--arch", arch, "--set", "time.duration=1800",
+                "--set", "output.interval=900", "--set", "output.pictures=false",
+                "--out", str(tmp_path / arch), cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        runs[arch] = xr.open_dataset(tmp_path / arch / "fields.nc")
+    a, b = runs["cpu"], runs["vulkan"]
+    speed = float(np.hypot(a["u"], a["v"]).max())
+    for name, scale in (("thickness", float(a["thickness"].max())),
+                        ("concentration", 1.0), ("u", speed), ("v", speed)):
+        diff = float(np.abs(a[name] - b[name]).max())
+        assert diff <= 1e-3 * scale, (name, diff, scale)
+    assert json.loads((tmp_path / "vulkan" / "summary.json").read_text())["arch"] == "vulkan"
