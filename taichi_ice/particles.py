@@ -18,6 +18,10 @@ class Particles:
 
     def __init__(self, n: int, bins: tuple[int, int], bin_size: tuple[float, float]):
         self.n = int(n)
+        from . import backend
+        from .grid import SERIAL_CELLS
+        # like the grid's small loops: few particles are cheaper serially on the CPU
+        self.serial = backend.current().get("arch") == "cpu" and self.n <= SERIAL_CELLS // 4
         self.nbx, self.nby = int(bins[0]), int(bins[1])
         self.bin_dx, self.bin_dy = float(bin_size[0]), float(bin_size[1])
         nbins = self.nbx * self.nby

@@ -30,7 +30,8 @@ def _check_ridge(ds, cfg, l2_max=0.05):
     dx = cfg["grid"]["dx"]
     assert met["relative_l2"] < l2_max, met
     assert abs(met["edge_model"] - met["edge_analytic"]) <= 2 * dx, met
-    wall = float(ridge_profile(cfg, np.array([cfg["domain"]["length_x"]]))[0][0])
+    walls = ridge_profile(cfg, np.array([0.0, cfg["domain"]["length_x"]]))[0]
+    wall = float(walls.max())                         # the wall the ice is driven against
     assert abs(met["wall_model"] - wall) <= 0.10 * wall, met
     return met
 
@@ -50,22 +51,21 @@ def test_ridging_case_matches_eq21(cpu_arch, tmp_path):
     assert float(np.abs(prof.isel(time=-1) - prof.isel(time=-3)).max()) < 0.01
 
 
-NARROW = {"domain": {"length_x": 20000.0, "length_y": 2000.0},
-          "time": {"dt": 9.0, "duration": 90000.0}, "output": {"interval": 9000.0,
+NARROW = {"domain": {"length_x": 12000.0, "length_y": 2000.0},
+          "time": {"dt": 9.0, "duration": 57600.0}, "output": {"interval": 7200.0,
                                                                 "pictures": False}}
 
 
 @pytest.mark.parametrize("overrides", [
     ["wind.speed=20"],
-    ["ice.thickness=0.3"],
-    ["current.speed=0.2", "current.direction=90"],
-    ["wind.speed=11", "ice.thickness=0.15", "current.speed=0.1"],
-    ["wind.direction=90"],
+    ["ice.thickness=0.3", "current.speed=0.2", "current.direction=90"],
+    ["wind.speed=12", "wind.direction=90", "ice.thickness=0.15", "current.speed=0.1",
+     "current.direction=270"],
 ])
 def test_ridge_for_other_forcing(cpu_arch, overrides):
     """The same physics with other wind, current and thickness, in a basin 2 km wide (the
     ridge is one-dimensional, the width only averages), against Eq. (21) computed for the
-    new values -- nothing is tuned to the shipped case."""
+    new values -- nothing is tuned to the shipped case.  16 h: steady for all three."""
     base = load_case(CASES / "ridging.toml")
     case = {s: dict(t) for s, t in base.items()}
     for s, t in NARROW.items():

@@ -31,6 +31,7 @@ def bin_stage(g: ti.template(), p: ti.template()):
     ti.loop_config(serialize=g.serial)
     for c in range(p.nbx * p.nby):
         p.cell_count[c] = 0
+    ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         c = bin_index(p, p.x[k], p.y[k])
         p.cell[k] = c
@@ -40,6 +41,7 @@ def bin_stage(g: ti.template(), p: ti.template()):
         if c == 0:
             p.cell_start[0] = 0
         p.cell_start[c + 1] = p.cell_start[c] + p.cell_count[c]
+    ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         q = p.cell_start[p.cell[k]] + p.slot[k]
         p.order[q] = k
@@ -90,6 +92,7 @@ def reflection(x, length, rc, which: ti.template()):
 def density_stage(g: ti.template(), p: ti.template(), phys: ti.template()):
     """Eq. (17) density with wall mirrors, then Eq. (18) smoothing length and
     Eq. (19-20) concentration and thickness (ridging cap)."""
+    ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         x, y, l = p.x[k], p.y[k], p.smoothing_length[k]
         rc = CUTOFF * l

@@ -148,6 +148,7 @@ def g2p_drift_stage(g: ti.template(), p: ti.template(), dt):
     """Eq. (14-16): grid velocity onto the particles, then move them by ``dt``.
 
     A move that would end in a land cell is dropped along that axis."""
+    ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         x, y = p.x[k], p.y[k]
         u = sample_u(g, x, y)
