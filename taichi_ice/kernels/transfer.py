@@ -14,6 +14,7 @@ import math
 import taichi as ti
 
 from .funcs import exp_neg, fold_cell, fold_face
+from .sph import bin_stage
 
 
 @ti.func
@@ -35,11 +36,17 @@ def _weights(r0, step: ti.template(), R: ti.template()):
 
 
 @ti.func
+def cell_weights_at(pos, base, d: ti.template(), l: ti.template(), R: ti.template()):
+    """Normalised weights at ``pos`` of cells base-R .. base+R."""
+    r0 = ((base + 0.5) * d - pos) / l
+    return _weights(r0, ti.static(d / l), R)
+
+
+@ti.func
 def cell_weights(pos, d: ti.template(), l: ti.template(), R: ti.template()):
     """Base cell of ``pos`` and the normalised weights of cells base-R .. base+R."""
     base = int(ti.floor(pos / d))
-    r0 = ((base + 0.5) * d - pos) / l
-    return base, _weights(r0, ti.static(d / l), R)
+    return base, cell_weights_at(pos, base, d, l, R)
 
 
 @ti.func
@@ -51,44 +58,62 @@ def face_weights(pos, d: ti.template(), l: ti.template(), R: ti.template()):
 
 
 @ti.func
+def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, by, inv_area):
+    """One particle's mass, concentration and strength onto its folded stencil; ``by`` is
+    the cell row it was binned in (the colouring relies on it, not on a re-rounding)."""
+    m = p.mass[k]
+    if m > 0.0:
+        bx, wx = cell_weights(p.x[k], g.dx, g.kernel_width, g.rx)
+        wy = cell_weights_at(p.y[k], by, g.dy, g.kernel_width, g.ry)
+        area = m / p.density[k]
+        conc = area * p.concentration[k] * inv_area
+        mass = m * inv_area
+        strength = m * law.particle_factor(p.ice_thickness[k], p.concentration[k]) * inv_area
+        ix = ti.Vector([fold_cell(bx + a - g.rx, g.nx) for a in ti.static(range(2 * g.rx + 1))])
+        iy = ti.Vector([fold_cell(by + b - g.ry, g.ny) for b in ti.static(range(2 * g.ry + 1))])
+        norm = 1.0
+        if ti.static(g.has_land):
+            s = 0.0
+            for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+                s += wx[a] * wy[b] * g.mask[ix[a], iy[b]]
+            norm = 1.0 / s if s > 0.0 else 0.0
+        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+            i, j = ix[a], iy[b]
+            w = wx[a] * wy[b] * norm
+            if ti.static(g.has_land):
+                w *= g.mask[i, j]
+            g.mass[i, j] = g.mass[i, j] + w * mass
+            g.concentration[i, j] = g.concentration[i, j] + w * conc
+            g.strength_raw[i, j] = g.strength_raw[i, j] + w * strength
+
+
+@ti.func
 def p2g_stage(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
     """Eq. (6-9): particle mass, concentration and strength onto the cell centres.
 
     Grid mass is ``sum m_k w / (dx dy)`` (exact), concentration is Eq. (9) with the
     particle areas ``m_k / M_k``, and the strength resultant is evaluated on the particles
-    (where N is exact) and moved the same way."""
+    (where N is exact) and moved the same way.  Needs current cell lists
+    (:func:`taichi_ice.kernels.sph.bin_stage`)."""
     ti.loop_config(serialize=g.serial)
     for i, j in ti.ndrange(g.nx, g.ny):
         g.mass[i, j] = 0.0
         g.concentration[i, j] = 0.0
         g.strength_raw[i, j] = 0.0
+    # Rows of cells in colours C = 2 ry + 1 apart: a particle's stencil stays within
+    # ry rows of its own, so the rows of one colour never touch the same cell and run in
+    # parallel without atomics (Taichi's CPU float atomics are compare-and-swap loops).
+    # The particles of a cell row are consecutive in the cell lists (binned by drift).
     inv_area = 1.0 / (g.dx * g.dy)
-    ti.loop_config(serialize=True)   # float atomics cost more than a second core gains
-    for k in range(p.n):
-        m = p.mass[k]
-        if m > 0.0:
-            bx, wx = cell_weights(p.x[k], g.dx, g.kernel_width, g.rx)
-            by, wy = cell_weights(p.y[k], g.dy, g.kernel_width, g.ry)
-            area = m / p.density[k]
-            conc = area * p.concentration[k] * inv_area
-            mass = m * inv_area
-            strength = m * law.particle_factor(p.ice_thickness[k], p.concentration[k]) * inv_area
-            ix = ti.Vector([fold_cell(bx + a - g.rx, g.nx) for a in ti.static(range(2 * g.rx + 1))])
-            iy = ti.Vector([fold_cell(by + b - g.ry, g.ny) for b in ti.static(range(2 * g.ry + 1))])
-            norm = 1.0
-            if ti.static(g.has_land):
-                s = 0.0
-                for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-                    s += wx[a] * wy[b] * g.mask[ix[a], iy[b]]
-                norm = 1.0 / s if s > 0.0 else 0.0
-            for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-                i, j = ix[a], iy[b]
-                w = wx[a] * wy[b] * norm
-                if ti.static(g.has_land):
-                    w *= g.mask[i, j]
-                g.mass[i, j] += w * mass
-                g.concentration[i, j] += w * conc
-                g.strength_raw[i, j] += w * strength
+    split = ti.static(p.nby // g.ny)
+    colours = ti.static(2 * g.ry + 1)
+    for colour in ti.static(range(colours)):
+        ti.loop_config(serialize=p.serial)
+        for jj in range((g.ny - colour + colours - 1) // colours):
+            row = jj * colours + colour
+            for q in range(p.cell_start[row * split * p.nbx],
+                           p.cell_start[(row + 1) * split * p.nbx]):
+                _scatter(g, p, law, p.order[q], row, inv_area)
     ti.loop_config(serialize=g.serial)
     for i, j in ti.ndrange(g.nx, g.ny):
         h = g.mass[i, j] / phys.rho_ice
@@ -171,6 +196,8 @@ def g2p_drift_stage(g: ti.template(), p: ti.template(), dt):
 
 @ti.kernel
 def p2g(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
+    """P2G on its own: bins the particles first (the half-step bins them after drift)."""
+    bin_stage(g, p)
     p2g_stage(g, p, law, phys)
 
 
