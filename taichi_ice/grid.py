@@ -31,8 +31,8 @@ class Grid:
         # A parallel loop costs ~15 us to dispatch on the CPU backend: grid loops of small
         # grids run serially there (compile-time choice; never on GPU backends).
         from . import backend
-        self.serial = (backend.current().get("arch") == "cpu"
-                       and self.nx * self.ny <= SERIAL_CELLS)
+        self.gpu = backend.current().get("arch") != "cpu"
+        self.serial = not self.gpu and self.nx * self.ny <= SERIAL_CELLS
         cells, ufaces, vfaces = (nx, ny), (nx + 1, ny), (nx, ny + 1)
         self.mask = ti.field(ti.i32, cells)              # 1 water, 0 land
         self.umask = ti.field(ti.i32, ufaces)            # 1 where U is free

@@ -66,8 +66,10 @@ def current_vector(speed: float, direction: float) -> tuple[float, float]:
     return speed * math.sin(rad), speed * math.cos(rad)
 
 
-# Fused half-step kernels: a Taichi launch costs ~70 us from Python here, so the stages
-# (each also a kernel of its own, for tests) run as successive loops of three kernels.
+# Half-step kernels.  A launch costs ~35 us from Python here, so P2G and the particle
+# stages after the momentum solve are fused, one kernel each; the line sweeps are one
+# kernel per direction with the colour as an argument, so that each is compiled once
+# (LLVM takes seconds for every copy of the coefficient assembly).
 @ti.kernel
 def _begin_half_step(g: ti.template(), p: ti.template(), law: ti.template(),
                      phys: ti.template()):
@@ -76,17 +78,13 @@ def _begin_half_step(g: ti.template(), p: ti.template(), law: ti.template(),
 
 
 @ti.kernel
-def _momentum_iteration(g: ti.template(), law: ti.template(), phys: ti.template(),
-                        dt: float, u_first: ti.template()):
-    rheology.viscosities_stage(g, law, phys)                # Eq. 2-5
-    if ti.static(u_first):                                  # red, then black lines
-        momentum.u_lines(g, phys, dt, 0)
-        momentum.u_lines(g, phys, dt, 1)
-    momentum.v_lines(g, phys, dt, 0)
-    momentum.v_lines(g, phys, dt, 1)
-    if ti.static(not u_first):
-        momentum.u_lines(g, phys, dt, 0)
-        momentum.u_lines(g, phys, dt, 1)
+def _u_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
+    momentum.u_lines(g, phys, dt, parity)                   # Eq. 10, 12-13
+
+
+@ti.kernel
+def _v_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
+    momentum.v_lines(g, phys, dt, parity)                   # Eq. 11-13
 
 
 @ti.kernel
@@ -165,8 +163,12 @@ class Model:
         g, p, law, phys = self.grid, self.particles, self.law, self.phys
         dt = 0.5 * self.dt
         _begin_half_step(g, p, law, phys)                   # P2G
+        sweeps = (_u_lines, _v_lines) if first else (_v_lines, _u_lines)
         for _ in range(self.iterations):                    # momentum line sweeps
-            _momentum_iteration(g, law, phys, dt, first)
+            rheology.viscosities(g, law, phys)              # Eq. 2-5
+            for sweep in sweeps:
+                for parity in (0, 1):                       # red, then black lines
+                    sweep(g, phys, dt, parity)
         _end_half_step(g, p, phys, dt)                      # G2P, drift, density, ice
 
     # -- diagnostics -------------------------------------------------------------------

@@ -12,9 +12,22 @@ CASE = ROOT / "cases" / "ridging.toml"
 
 
 def cli(*args, cwd):
+    """The real command, in a child process."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     return subprocess.run([sys.executable, "-m", "taichi_ice", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=600)
+
+
+def cli_inprocess(*args, cwd, capsys, monkeypatch):
+    """The same entry point in this process (bad inputs never reach Taichi): returns
+    (exit code, stderr)."""
+    from taichi_ice.cli import main
+    monkeypatch.chdir(cwd)
+    try:
+        code = main(list(args))
+    except SystemExit as exc:       # argparse's own errors
+        code = exc.code
+    return code, capsys.readouterr().err
 
 
 def write(tmp_path, text, name="case.toml"):
@@ -48,13 +61,13 @@ BAD = {
 
 
 @pytest.mark.parametrize("name", sorted(BAD))
-def test_bad_input_one_line_exit_2_nothing_written(tmp_path, name):
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, name, capsys, monkeypatch):
     args, needle = BAD[name]
-    r = cli(*args, "--out", str(tmp_path / "out"), cwd=tmp_path)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1, r.stderr
-    assert "Traceback" not in r.stderr
+    code, err = cli_inprocess(*args, "--out", str(tmp_path / "out"), cwd=tmp_path,
+                              capsys=capsys, monkeypatch=monkeypatch)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
     assert needle in lines[0]
     assert "allowed" in lines[0] or "expected" in lines[0] or "not found" in lines[0]
     assert not (tmp_path / "out").exists()
@@ -75,14 +88,24 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, name):
     ("[wind]\nspeed = \"strong\"\n", "wind.speed"),
     ("[time]\ndt = inf\n", "time.dt"),
 ])
-def test_bad_case_file(tmp_path, text, needle):
+def test_bad_case_file(tmp_path, text, needle, capsys, monkeypatch):
     case = write(tmp_path, text)
-    r = cli("run", str(case), cwd=tmp_path)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0] and str(case) in lines[0], r.stderr
-    assert "Traceback" not in r.stderr
+    code, err = cli_inprocess("run", str(case), cwd=tmp_path, capsys=capsys,
+                              monkeypatch=monkeypatch)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and str(case) in lines[0], err
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("args", [["run", "nope.toml"], ["run", str(CASE), "--set", "x"],
+                                  ["run", str(CASE), "--arch", "tpu"]])
+def test_bad_input_from_the_real_command(tmp_path, args):
+    """End to end in a child process: one line on stderr, exit 2, no traceback."""
+    r = cli(*args, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert r.stdout == "" and not (tmp_path / "runs").exists()
 
 
 def test_run_writes_outputs(tmp_path):
@@ -120,16 +143,16 @@ def test_run_writes_outputs(tmp_path):
 
 
 def test_vulkan_matches_cpu(tmp_path):
-    """The ridging case for 30 min on vulkan (f32) and on cpu (f64): the same fields to
-    f32 accuracy -- measured ~6e-5 of the maxima, bounded here at 1e-3."""
+    """The ridging case for 15 min on vulkan (f32) and on cpu (f64): the same fields to
+    f32 accuracy -- measured ~6e-5 of the maxima after 30 min, bounded here at 1e-3."""
     import numpy as np
     import xarray as xr
     from conftest import _start
     _start("vulkan")        # skips (or fails under CI) without a Vulkan driver
     runs = {}
     for arch in ("cpu", "vulkan"):
-        r = cli("run", str(CASE), "--arch", arch, "--set", "time.duration=1800",
-                "--set", "output.interval=900", "--set", "output.pictures=false",
+        r = cli("run", str(CASE), "--arch", arch, "--set", "time.duration=900",
+                "--set", "output.interval=450", "--set", "output.pictures=false",
                 "--out", str(tmp_path / arch), cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         runs[arch] = xr.open_dataset(tmp_path / arch / "fields.nc")

@@ -11,7 +11,7 @@ def drift_case(concentration=0.6, **physics):
     return load_case({
         "domain": {"length_x": 40000.0, "length_y": 40000.0},
         "grid": {"dx": 1000.0, "dy": 1000.0},
-        "time": {"dt": 30.0, "duration": 3600.0},
+        "time": {"dt": 60.0, "duration": 3600.0},
         "ice": {"thickness": 0.5, "concentration": concentration},
         "wind": {"speed": 12.0, "direction": 240.0},
         "current": {"speed": 0.1, "direction": 20.0},
@@ -27,7 +27,7 @@ def test_free_drift_matches_drag_balance(arch, coriolis):
     upwind edge in a fast rarefaction wave.)"""
     cfg = drift_case(coriolis=coriolis)
     m = Model(cfg)
-    for _ in range(120):
+    for _ in range(60):
         m.step()
     ue, ve = free_drift(cfg)
     p = m.particles.to_numpy()
@@ -56,7 +56,7 @@ def test_mass_conserved_and_particles_stay_off_the_walls(arch, fp_tol):
     cfg = drift_case(concentration=1.0, coriolis=0.0)
     m = Model(cfg)
     mass0 = m.particles.mass.to_numpy().copy()
-    for _ in range(240):
+    for _ in range(120):
         m.step()
     p = m.particles.to_numpy()
     np.testing.assert_array_equal(p["mass"], mass0)

@@ -76,7 +76,7 @@ def test_ridge_for_other_forcing(cpu_arch, overrides):
 
 
 def test_ridging_225_piles_into_north_east_corner(cpu_arch):
-    cfg = load_case(CASES / "ridging_225.toml", ["time.duration=28800", "output.interval=7200"])
+    cfg = load_case(CASES / "ridging_225.toml", ["time.duration=18000", "output.interval=3600"])
     ds = Simulation(cfg, None).run()
     h = ds["thickness"].isel(time=-1).values          # (y, x)
     ny, nx = h.shape

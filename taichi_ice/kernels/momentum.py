@@ -45,7 +45,7 @@ def _ubar(g: ti.template(), field: ti.template(), i, j):
 
 
 @ti.func
-def u_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
+def u_lines(g: ti.template(), phys: ti.template(), dt, parity):
     """Implicit U along the x-lines (rows) of one colour: rows j = parity, parity+2, ..."""
     nf = g.nx + 1
     ti.loop_config(serialize=g.serial)
@@ -107,7 +107,7 @@ def u_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
 
 
 @ti.func
-def v_lines(g: ti.template(), phys: ti.template(), dt, parity: ti.template()):
+def v_lines(g: ti.template(), phys: ti.template(), dt, parity):
     """Implicit V along the y-lines (columns) of one colour: columns i = parity, parity+2."""
     nf = g.ny + 1
     ti.loop_config(serialize=g.serial)
@@ -179,12 +179,12 @@ def save_old_stage(g: ti.template()):
 
 
 @ti.kernel
-def solve_u_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.template()):
+def solve_u_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
     u_lines(g, phys, dt, parity)
 
 
 @ti.kernel
-def solve_v_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.template()):
+def solve_v_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
     v_lines(g, phys, dt, parity)
 
 

@@ -73,16 +73,16 @@ def disc_sum(p: ti.template(), xq, yq, rc, inv_l2):
 
 
 @ti.func
-def reflection(x, length, rc, which: ti.template()):
+def reflection(x, length, rc, which):
     """The query point itself (which = 0) or its mirror across the wall at 0 (1) or at
     ``length`` (2), and whether that mirror is within rc of the basin.  Summing around
     the mirrored query point is the same as summing the mirror images of the particles."""
     xq = x
     ok = True
-    if ti.static(which == 1):
+    if which == 1:
         xq = -x
         ok = x < rc
-    elif ti.static(which == 2):
+    elif which == 2:
         xq = 2.0 * length - x
         ok = x > length - rc
     return xq, ok
@@ -98,13 +98,11 @@ def density_stage(g: ti.template(), p: ti.template(), phys: ti.template()):
         rc = CUTOFF * l
         inv_l2 = 1.0 / (l * l)
         s = 0.0
-        for mx in ti.static(range(3)):
-            xq, okx = reflection(x, g.length_x, rc, mx)
-            if okx:
-                for my in ti.static(range(3)):
-                    yq, oky = reflection(y, g.length_y, rc, my)
-                    if oky:
-                        s += disc_sum(p, xq, yq, rc, inv_l2)
+        for r in range(9):             # the particle and its mirrors (a run-time loop:
+            xq, okx = reflection(x, g.length_x, rc, r % 3)      # one copy of the sum)
+            yq, oky = reflection(y, g.length_y, rc, r // 3)
+            if okx and oky:
+                s += disc_sum(p, xq, yq, rc, inv_l2)
         dens = s * inv_l2 / math.pi                                   # Eq. (17)
         p.density[k] = dens
         # Eq. (18), bounded

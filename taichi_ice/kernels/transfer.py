@@ -14,7 +14,6 @@ import math
 import taichi as ti
 
 from .funcs import exp_neg, fold_cell, fold_face
-from .sph import bin_stage
 
 
 @ti.func
@@ -58,19 +57,18 @@ def face_weights(pos, d: ti.template(), l: ti.template(), R: ti.template()):
 
 
 @ti.func
-def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, by, inv_area):
-    """One particle's mass, concentration and strength onto its folded stencil; ``by`` is
-    the cell row it was binned in (the colouring relies on it, not on a re-rounding)."""
+def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, inv_area):
+    """One particle's mass, concentration and strength onto its folded stencil."""
     m = p.mass[k]
     if m > 0.0:
         bx, wx = cell_weights(p.x[k], g.dx, g.kernel_width, g.rx)
-        wy = cell_weights_at(p.y[k], by, g.dy, g.kernel_width, g.ry)
+        by, wy = cell_weights(p.y[k], g.dy, g.kernel_width, g.ry)
         area = m / p.density[k]
         conc = area * p.concentration[k] * inv_area
         mass = m * inv_area
         strength = m * law.particle_factor(p.ice_thickness[k], p.concentration[k]) * inv_area
-        ix = ti.Vector([fold_cell(bx + a - g.rx, g.nx) for a in ti.static(range(2 * g.rx + 1))])
-        iy = ti.Vector([fold_cell(by + b - g.ry, g.ny) for b in ti.static(range(2 * g.ry + 1))])
+        ix = _folded_cells(bx, g.nx, g.rx)
+        iy = _folded_cells(by, g.ny, g.ry)
         norm = 1.0
         if ti.static(g.has_land):
             s = 0.0
@@ -82,9 +80,9 @@ def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, by, inv_
             w = wx[a] * wy[b] * norm
             if ti.static(g.has_land):
                 w *= g.mask[i, j]
-            g.mass[i, j] = g.mass[i, j] + w * mass
-            g.concentration[i, j] = g.concentration[i, j] + w * conc
-            g.strength_raw[i, j] = g.strength_raw[i, j] + w * strength
+            g.mass[i, j] += w * mass
+            g.concentration[i, j] += w * conc
+            g.strength_raw[i, j] += w * strength
 
 
 @ti.func
@@ -93,27 +91,19 @@ def p2g_stage(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.t
 
     Grid mass is ``sum m_k w / (dx dy)`` (exact), concentration is Eq. (9) with the
     particle areas ``m_k / M_k``, and the strength resultant is evaluated on the particles
-    (where N is exact) and moved the same way.  Needs current cell lists
-    (:func:`taichi_ice.kernels.sph.bin_stage`)."""
+    (where N is exact) and moved the same way."""
     ti.loop_config(serialize=g.serial)
     for i, j in ti.ndrange(g.nx, g.ny):
         g.mass[i, j] = 0.0
         g.concentration[i, j] = 0.0
         g.strength_raw[i, j] = 0.0
-    # Rows of cells in colours C = 2 ry + 1 apart: a particle's stencil stays within
-    # ry rows of its own, so the rows of one colour never touch the same cell and run in
-    # parallel without atomics (Taichi's CPU float atomics are compare-and-swap loops).
-    # The particles of a cell row are consecutive in the cell lists (binned by drift).
     inv_area = 1.0 / (g.dx * g.dy)
-    split = ti.static(p.nby // g.ny)
-    colours = ti.static(2 * g.ry + 1)
-    for colour in ti.static(range(colours)):
-        ti.loop_config(serialize=p.serial)
-        for jj in range((g.ny - colour + colours - 1) // colours):
-            row = jj * colours + colour
-            for q in range(p.cell_start[row * split * p.nbx],
-                           p.cell_start[(row + 1) * split * p.nbx]):
-                _scatter(g, p, law, p.order[q], row, inv_area)
+    # On the CPU the scatter runs serially: Taichi's CPU float atomics are compare-and-swap
+    # loops, slower than one core without them (measured: 1.9 vs 5.2 ms for 1e4 particles
+    # on 2 cores); GPU backends scatter in parallel with atomics.
+    ti.loop_config(serialize=not g.gpu)
+    for k in range(p.n):
+        _scatter(g, p, law, k, inv_area)
     ti.loop_config(serialize=g.serial)
     for i, j in ti.ndrange(g.nx, g.ny):
         h = g.mass[i, j] / phys.rho_ice
@@ -124,19 +114,34 @@ def p2g_stage(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.t
 
 
 @ti.func
+def _folded_faces(base, n, R: ti.template()):
+    """Face indices base-R .. base+R folded into 0..n, and their signs (odd mirror)."""
+    idx = ti.Vector.zero(ti.i32, 2 * R + 1)
+    sign = ti.Vector.zero(float, 2 * R + 1)
+    for a in ti.static(range(2 * R + 1)):
+        idx[a], sign[a] = fold_face(base + a - R, n)
+    return idx, sign
+
+
+@ti.func
+def _folded_cells(base, n, R: ti.template()):
+    """Cell indices base-R .. base+R folded into 0..n-1 (even mirror)."""
+    idx = ti.Vector.zero(ti.i32, 2 * R + 1)
+    for a in ti.static(range(2 * R + 1)):
+        idx[a] = fold_cell(base + a - R, n)
+    return idx
+
+
+@ti.func
 def sample_u(g: ti.template(), x, y):
     """Eq. (14): U at a point, normal (odd) mirror at x-walls, free slip at y-walls."""
     bx, wx = face_weights(x, g.dx, g.kernel_width, g.rx)
     by, wy = cell_weights(y, g.dy, g.kernel_width, g.ry)
+    fx, sx = _folded_faces(bx, g.nx, g.rx)
+    jy = _folded_cells(by, g.ny, g.ry)
     s = 0.0
-    if bx - g.rx >= 0 and bx + g.rx <= g.nx and by - g.ry >= 0 and by + g.ry < g.ny:
-        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):   # away from walls
-            s += wx[a] * wy[b] * g.u[bx + a - g.rx, by + b - g.ry]
-    else:
-        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-            f, sign = fold_face(bx + a - g.rx, g.nx)
-            j = fold_cell(by + b - g.ry, g.ny)
-            s += wx[a] * wy[b] * sign * g.u[f, j]
+    for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+        s += wx[a] * sx[a] * wy[b] * g.u[fx[a], jy[b]]
     return s
 
 
@@ -145,15 +150,11 @@ def sample_v(g: ti.template(), x, y):
     """Eq. (15): V at a point, normal (odd) mirror at y-walls, free slip at x-walls."""
     bx, wx = cell_weights(x, g.dx, g.kernel_width, g.rx)
     by, wy = face_weights(y, g.dy, g.kernel_width, g.ry)
+    ix = _folded_cells(bx, g.nx, g.rx)
+    fy, sy = _folded_faces(by, g.ny, g.ry)
     s = 0.0
-    if bx - g.rx >= 0 and bx + g.rx < g.nx and by - g.ry >= 0 and by + g.ry <= g.ny:
-        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-            s += wx[a] * wy[b] * g.v[bx + a - g.rx, by + b - g.ry]
-    else:
-        for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
-            i = fold_cell(bx + a - g.rx, g.nx)
-            f, sign = fold_face(by + b - g.ry, g.ny)
-            s += wx[a] * wy[b] * sign * g.v[i, f]
+    for a, b in ti.static(ti.ndrange(2 * g.rx + 1, 2 * g.ry + 1)):
+        s += wx[a] * wy[b] * sy[b] * g.v[ix[a], fy[b]]
     return s
 
 
@@ -196,8 +197,6 @@ def g2p_drift_stage(g: ti.template(), p: ti.template(), dt):
 
 @ti.kernel
 def p2g(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
-    """P2G on its own: bins the particles first (the half-step bins them after drift)."""
-    bin_stage(g, p)
     p2g_stage(g, p, law, phys)
 
 
