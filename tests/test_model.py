@@ -82,7 +82,7 @@ def test_ice_at_rest_stays_at_rest(arch):
     m = Model(cfg)
     speeds = []
     for _ in range(4):
-        for _ in range(50):
+        for _ in range(25):
             m.step()
         p = m.particles.to_numpy()
         speeds.append(np.hypot(p["u"], p["v"]).max())

@@ -86,5 +86,5 @@ def test_ridging_225_piles_into_north_east_corner(cpu_arch):
     assert ne > 2 * h[:3, -3:].mean() and ne > 2 * h[-3:, :3].mean()
     # symmetric about the diagonal the wind blows along
     assert np.abs(h - h.T).max() < 0.1 * h.max()
-    # the south-west has opened
-    assert h[: ny // 3, : nx // 3].mean() < 0.02
+    # the south-west corner has opened (the ice drifts ~3.8 km along each axis in 5 h)
+    assert h[: ny // 10, : nx // 10].max() < 0.02
