@@ -109,6 +109,8 @@ def ridge_metrics(ds, cfg: dict, index: int = -1) -> dict:
 def render_run(ds, cfg: dict, out: Path) -> list[Path]:
     """All pictures of a run into ``out``; returns their paths."""
     out = Path(out)
+    for old in out.glob("thickness_*.png"):         # no stale frames from an earlier run
+        old.unlink()
     paths = []
     name = cfg["case"]["name"]
     for k in range(ds.sizes["time"]):
