@@ -1,7 +1,7 @@
 """Particle <-> grid transfer with a truncated Gaussian (Eq. 6-9, 14-16).
 
 The Gaussian of Eq. (7) is separable, so a particle's weights on a (2R+1)^2 stencil are
-the product of two 1-D sets of 2R+1 exponentials.  Each 1-D set is normalised to sum to
+the product of two 1-D sets of 2R+1 weights (one exponential each, see ``_weights``).  Each 1-D set is normalised to sum to
 one over the full stencil, so truncation loses no mass, and stencil points beyond a wall
 are folded back onto their mirror points inside the basin: this is exactly the
 contribution of a mirror particle across the wall, which keeps a uniform field uniform up
@@ -35,17 +35,11 @@ def _weights(r0, step: ti.template(), R: ti.template()):
 
 
 @ti.func
-def cell_weights_at(pos, base, d: ti.template(), l: ti.template(), R: ti.template()):
-    """Normalised weights at ``pos`` of cells base-R .. base+R."""
-    r0 = ((base + 0.5) * d - pos) / l
-    return _weights(r0, ti.static(d / l), R)
-
-
-@ti.func
 def cell_weights(pos, d: ti.template(), l: ti.template(), R: ti.template()):
     """Base cell of ``pos`` and the normalised weights of cells base-R .. base+R."""
     base = int(ti.floor(pos / d))
-    return base, cell_weights_at(pos, base, d, l, R)
+    r0 = ((base + 0.5) * d - pos) / l
+    return base, _weights(r0, ti.static(d / l), R)
 
 
 @ti.func
