@@ -8,7 +8,6 @@ summary.
 from __future__ import annotations
 
 import math
-import shutil
 import time as _time
 from pathlib import Path
 
@@ -110,8 +109,3 @@ class Simulation:
                     f"non-finite {name} at step {self.model.steps} (t = {self.model.time:g} s), "
                     f"cell x = {(i + 0.5) * self.model.grid.dx:g} m, "
                     f"y = {(j + 0.5) * self.model.grid.dy:g} m")
-
-
-def remove_partial(out: Path) -> None:
-    """Remove a run directory this process created and could not complete."""
-    shutil.rmtree(out, ignore_errors=True)

@@ -166,7 +166,6 @@ def test_g2p_reproduces_linear_field_and_vanishes_at_walls(arch, fp_tol):
     m = Model(cfg)
     g = m.grid
     xf = np.arange(g.nx + 1) * g.dx
-    yc = (np.arange(g.ny) + 0.5) * g.dy
     # U = sin(pi x / L): odd about both x-walls, so the mirrored interpolation is exact-ish
     uu = np.sin(np.pi * xf / g.length_x)[:, None] * np.ones(g.ny)[None, :]
     g.u.from_numpy(uu)

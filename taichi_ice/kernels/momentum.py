@@ -186,8 +186,3 @@ def solve_u_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i
 @ti.kernel
 def solve_v_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
     v_lines(g, phys, dt, parity)
-
-
-@ti.kernel
-def save_old(g: ti.template()):
-    save_old_stage(g)
