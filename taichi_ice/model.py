@@ -138,8 +138,8 @@ class Model:
                                  *current_vector(cfg["current"]["speed"],
                                                  cfg["current"]["direction"]))
         sph.bin_particles(g, p)
-        transfer.p2g(g, p, self.law, self.phys)
-        rheology.viscosities(g, self.law, self.phys)
+        _begin_half_step(g, p, self.law, self.phys)   # the grid at t = 0 (same kernel as
+        rheology.viscosities(g, self.law, self.phys)  # every half-step: compiled once)
 
     def set_uniform_forcing(self, wind_u: float, wind_v: float,
                             current_u: float = 0.0, current_v: float = 0.0) -> None:
