@@ -89,9 +89,11 @@ def _v_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
 
 @ti.kernel
 def _end_half_step(g: ti.template(), p: ti.template(), phys: ti.template(), dt: float):
-    transfer.g2p_drift_stage(g, p, dt)                      # Eq. 14-16
+    transfer.g2p_stage(g, p)                                # Eq. 14-15
+    transfer.drift_stage(g, p, dt)                          # Eq. 16
     sph.bin_stage(g, p)                                     # cell lists
-    sph.density_stage(g, p, phys)                           # Eq. 17-20
+    sph.density_stage(g, p, phys)                           # Eq. 17-18
+    sph.thickness_stage(p, phys)                            # Eq. 19-20
 
 
 class Model:
@@ -115,12 +117,16 @@ class Model:
         g.kernel_width = 0.5 * (dx + dy)                          # l of Eq. 14-15
         g.rx = max(1, math.ceil(2.0 * g.kernel_width / dx))       # stencil half-widths
         g.ry = max(1, math.ceil(2.0 * g.kernel_width / dy))
+        mode = cfg["solver"]["p2g"]
+        g.p2g_mode = mode if mode != "auto" else ("atomic" if g.gpu else "stripes")
         self.phys = Physics(cfg)
         self.law = rheology.make_strength(self.phys)
         self.dt = cfg["time"]["dt"]
         self.iterations = cfg["solver"]["iterations"]
+        self.reorder_interval = cfg["solver"]["reorder_interval"]
         self.time = 0.0
         self.steps = 0
+        self.launches = 0                       # kernel launches by step()
 
         npc = cfg["particles"]["per_cell"]
         x, y = lattice(nx, ny, dx, dy, npc, mask)
@@ -156,20 +162,31 @@ class Model:
         self.half_step(first=False)
         self.steps += 1
         self.time = self.steps * self.dt
+        if self.reorder_interval and self.steps % self.reorder_interval == 0:
+            self.reorder()
+
+    def reorder(self) -> None:
+        """Put the particle arrays into bin order (valid right after a half-step)."""
+        self._launch(sph.reorder, self.particles)
+
+    def _launch(self, kernel, *args) -> None:
+        kernel(*args)
+        self.launches += 1
 
     def half_step(self, first: bool) -> None:
         """One half-step of dt/2; ``first`` starts the momentum sweeps with U (x-lines),
         otherwise with V (y-lines)."""
         g, p, law, phys = self.grid, self.particles, self.law, self.phys
         dt = 0.5 * self.dt
-        _begin_half_step(g, p, law, phys)                   # P2G
+        launch = self._launch
+        launch(_begin_half_step, g, p, law, phys)           # P2G
         sweeps = (_u_lines, _v_lines) if first else (_v_lines, _u_lines)
         for _ in range(self.iterations):                    # momentum line sweeps
-            rheology.viscosities(g, law, phys)              # Eq. 2-5
+            launch(rheology.viscosities, g, law, phys)      # Eq. 2-5
             for sweep in sweeps:
                 for parity in (0, 1):                       # red, then black lines
-                    sweep(g, phys, dt, parity)
-        _end_half_step(g, p, phys, dt)                      # G2P, drift, density, ice
+                    launch(sweep, g, phys, dt, parity)
+        launch(_end_half_step, g, p, phys, dt)              # G2P, drift, density, ice
 
     # -- diagnostics -------------------------------------------------------------------
     def particle_mass(self) -> float:

@@ -3,12 +3,26 @@
 Each particle carries position, velocity, constant mass, ice thickness h_i, concentration
 N, smoothing length (initial l0 and current l) and its SPH areal mass density M (Eq. 17);
 ``m / M`` is the area it stands for.  ``cell``, ``slot`` and ``order`` are the counting-sort
-cell list used by the SPH sum.
+cell list used by the SPH sum and the coloured P2G; ``ident`` is the particle's number at
+seeding, which survives the reordering of the arrays into bin order (``Model.reorder``).
+
+Memory: 15 floats (11 of state, 3 bin-ordered copies, 1 scratch) and 4 int32 per
+particle: 76 bytes in f32, 136 in f64 (:func:`bytes_per_particle`), plus 8 bytes per bin.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import taichi as ti
+
+FLOATS_PER_PARTICLE = 15
+INTS_PER_PARTICLE = 4
+
+
+def bytes_per_particle(fp: str) -> int:
+    """Device memory per particle for float precision ``fp`` ('f32' or 'f64')."""
+    return FLOATS_PER_PARTICLE * (4 if fp == "f32" else 8) + 4 * INTS_PER_PARTICLE
 
 
 @ti.data_oriented
@@ -37,9 +51,16 @@ class Particles:
         self.cell = ti.field(ti.i32, shape)
         self.slot = ti.field(ti.i32, shape)
         self.order = ti.field(ti.i32, shape)
+        self.ident = ti.field(ti.i32, shape)
         self.sorted_x, self.sorted_y, self.sorted_mass = (ti.field(float, shape) for _ in range(3))
+        self.scratch = ti.field(float, shape)               # reorder buffer
         self.cell_count = ti.field(ti.i32, nbins)
         self.cell_start = ti.field(ti.i32, nbins + 1)
+        # two-level prefix sum over the bins: chunks of ~sqrt(nbins) bins
+        self.chunk = max(1, int(math.ceil(math.sqrt(nbins))))
+        self.nchunks = (nbins + self.chunk - 1) // self.chunk
+        self.chunk_total = ti.field(ti.i32, self.nchunks + 1)
+        self.ident.from_numpy(np.arange(self.n, dtype=np.int32))
 
     def put(self, **values) -> None:
         """Set particle fields from arrays or scalars, cast to the fields' precision."""
@@ -48,10 +69,19 @@ class Particles:
             dtype = np.float64 if field.dtype == ti.f64 else np.float32
             field.from_numpy(np.broadcast_to(np.asarray(value, dtype=dtype), (self.n,)).copy())
 
-    def to_numpy(self) -> dict[str, np.ndarray]:
-        names = ("x", "y", "u", "v", "mass", "ice_thickness", "concentration",
-                 "smoothing_length", "density")
-        return {k: getattr(self, k).to_numpy() for k in names}
+    NAMES = ("x", "y", "u", "v", "mass", "ice_thickness", "concentration",
+             "smoothing_length", "density")
+
+    def to_numpy(self, names=NAMES) -> dict[str, np.ndarray]:
+        """Particle fields in seeding order (``ident``), whatever the memory order."""
+        ident = self.ident.to_numpy()
+        out = {}
+        for k in names:
+            a = getattr(self, k).to_numpy()
+            b = np.empty_like(a)
+            b[ident] = a
+            out[k] = b
+        return out
 
 
 def lattice(nx: int, ny: int, dx: float, dy: float, per_cell: int,

@@ -27,20 +27,37 @@ def bin_index(p: ti.template(), x, y):
 @ti.func
 def bin_stage(g: ti.template(), p: ti.template()):
     """Counting sort of the particles by bin: ``order[cell_start[c]:cell_start[c+1]]``
-    are the particles in bin c (c = j * nbx + i)."""
+    are the particles in bin c (c = j * nbx + i).
+
+    Histogram (atomic counts), exclusive prefix sum in two levels (each chunk of
+    ~sqrt(nbins) bins scanned by one thread, then the chunk totals by one thread, then
+    the offsets added in parallel: no serial pass over all bins, which a GPU would run on
+    a single thread), scatter."""
+    nbins = p.nbx * p.nby
     ti.loop_config(serialize=g.serial)
-    for c in range(p.nbx * p.nby):
+    for c in range(nbins):
         p.cell_count[c] = 0
     ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         c = bin_index(p, p.x[k], p.y[k])
         p.cell[k] = c
         p.slot[k] = ti.atomic_add(p.cell_count[c], 1)
+    ti.loop_config(serialize=g.serial)
+    for b in range(p.nchunks):                 # scan inside each chunk
+        run = 0
+        for c in range(b * p.chunk, ti.min((b + 1) * p.chunk, nbins)):
+            p.cell_start[c] = run
+            run += p.cell_count[c]
+        p.chunk_total[b + 1] = run
     ti.loop_config(serialize=True)
-    for c in range(p.nbx * p.nby):
-        if c == 0:
-            p.cell_start[0] = 0
-        p.cell_start[c + 1] = p.cell_start[c] + p.cell_count[c]
+    for b in range(1):                          # scan of the chunk totals
+        p.chunk_total[0] = 0
+        for a in range(p.nchunks):
+            p.chunk_total[a + 1] += p.chunk_total[a]
+    ti.loop_config(serialize=g.serial)
+    for c in range(nbins):
+        p.cell_start[c] += p.chunk_total[c // p.chunk]
+    p.cell_start[nbins] = p.n
     ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         q = p.cell_start[p.cell[k]] + p.slot[k]
@@ -48,6 +65,38 @@ def bin_stage(g: ti.template(), p: ti.template()):
         p.sorted_x[q] = p.x[k]           # copies in cell order: the SPH sum streams them
         p.sorted_y[q] = p.y[k]
         p.sorted_mass[q] = p.mass[k]
+
+
+@ti.func
+def _permute(p: ti.template(), f: ti.template()):
+    ti.loop_config(serialize=p.serial)
+    for q in range(p.n):
+        p.scratch[q] = f[p.order[q]]
+    ti.loop_config(serialize=p.serial)
+    for q in range(p.n):
+        f[q] = p.scratch[q]
+
+
+@ti.func
+def reorder_stage(p: ti.template()):
+    """Put the particle arrays into bin order (right after :func:`bin_stage`), so that
+    P2G and G2P walk the grid in order and the SPH sum's neighbours are close in memory.
+    Positions and masses come from their bin-ordered copies, the other float fields go
+    through the scratch buffer one at a time, ``ident`` through ``slot``; ``order`` is then
+    the identity."""
+    for f in ti.static((p.u, p.v, p.ice_thickness, p.concentration, p.smoothing_length,
+                        p.smoothing_length0, p.density, p.density0)):
+        _permute(p, f)
+    ti.loop_config(serialize=p.serial)
+    for q in range(p.n):
+        p.slot[q] = p.ident[p.order[q]]     # slot is free until the next binning
+    ti.loop_config(serialize=p.serial)
+    for q in range(p.n):
+        p.ident[q] = p.slot[q]
+        p.x[q] = p.sorted_x[q]
+        p.y[q] = p.sorted_y[q]
+        p.mass[q] = p.sorted_mass[q]
+        p.order[q] = q                      # (cell and slot are rebuilt by the binning)
 
 
 @ti.func
@@ -90,8 +139,7 @@ def reflection(x, length, rc, which):
 
 @ti.func
 def density_stage(g: ti.template(), p: ti.template(), phys: ti.template()):
-    """Eq. (17) density with wall mirrors, then Eq. (18) smoothing length and
-    Eq. (19-20) concentration and thickness (ridging cap)."""
+    """Eq. (17) density with wall mirrors, then the Eq. (18) smoothing length, bounded."""
     ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         x, y, l = p.x[k], p.y[k], p.smoothing_length[k]
@@ -105,13 +153,19 @@ def density_stage(g: ti.template(), p: ti.template(), phys: ti.template()):
                 s += disc_sum(p, xq, yq, rc, inv_l2)
         dens = s * inv_l2 / math.pi                                   # Eq. (17)
         p.density[k] = dens
-        # Eq. (18), bounded
-        l0 = p.smoothing_length0[k]
-        lnew = p.smoothing_length[k]
+        l0 = p.smoothing_length0[k]                                   # Eq. (18), bounded
+        lnew = l
         if dens > 0.0:
             lnew = l0 * ti.sqrt(p.density0[k] / dens)
         p.smoothing_length[k] = ti.min(ti.max(lnew, phys.l_min * l0), phys.l_max * l0)
-        # Eq. (19-20): N = M / (rho_i h_i); beyond N_max the ice ridges
+
+
+@ti.func
+def thickness_stage(p: ti.template(), phys: ti.template()):
+    """Eq. (19-20): N = M / (rho_i h_i); beyond N_max the ice ridges (h_i grows)."""
+    ti.loop_config(serialize=p.serial)
+    for k in range(p.n):
+        dens = p.density[k]
         h = p.ice_thickness[k]
         conc = 0.0
         if h > 0.0:
@@ -129,5 +183,21 @@ def bin_particles(g: ti.template(), p: ti.template()):
 
 
 @ti.kernel
+def reorder(p: ti.template()):
+    reorder_stage(p)
+
+
+@ti.kernel
+def density(g: ti.template(), p: ti.template(), phys: ti.template()):
+    density_stage(g, p, phys)
+
+
+@ti.kernel
+def thickness(p: ti.template(), phys: ti.template()):
+    thickness_stage(p, phys)
+
+
+@ti.kernel
 def density_thickness(g: ti.template(), p: ti.template(), phys: ti.template()):
     density_stage(g, p, phys)
+    thickness_stage(p, phys)

@@ -13,6 +13,7 @@ import math
 
 import taichi as ti
 
+from . import sph
 from .funcs import exp_neg, fold_cell, fold_face
 
 
@@ -51,7 +52,16 @@ def face_weights(pos, d: ti.template(), l: ti.template(), R: ti.template()):
 
 
 @ti.func
-def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, inv_area):
+def _add(f: ti.template(), i, j, value, atomic: ti.template()):
+    if ti.static(atomic):
+        f[i, j] += value                        # an atomic add in a parallel loop
+    else:
+        f[i, j] = f[i, j] + value               # a plain read-modify-write
+
+
+@ti.func
+def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, inv_area,
+             atomic: ti.template()):
     """One particle's mass, concentration and strength onto its folded stencil."""
     m = p.mass[k]
     if m > 0.0:
@@ -74,9 +84,43 @@ def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, inv_area
             w = wx[a] * wy[b] * norm
             if ti.static(g.has_land):
                 w *= g.mask[i, j]
-            g.mass[i, j] += w * mass
-            g.concentration[i, j] += w * conc
-            g.strength_raw[i, j] += w * strength
+            _add(g.mass, i, j, w * mass, atomic)
+            _add(g.concentration, i, j, w * conc, atomic)
+            _add(g.strength_raw, i, j, w * strength, atomic)
+
+
+# P2G scatter strategies (``g.p2g_mode``, fixed when the model is built).  Measured in
+# tools/bench.py; see the README's performance section.
+#   "atomic"  one thread per particle, atomic adds: the GPU default.  On the CPU Taichi's
+#             float atomics are compare-and-swap loops.
+#   "serial"  one thread, plain adds.
+#   "stripes" coloured: the bin rows are cut into stripes at least 2 ry + 1 cells high, so
+#             that two stripes of the same colour (even / odd) never touch the same cell;
+#             the stripes of one colour run in parallel, each walking its particles in bin
+#             order with plain adds.  Needs the bin lists of the particles' current
+#             positions (the end of every half-step leaves them so).
+P2G_MODES = ("atomic", "serial", "stripes")
+
+
+@ti.func
+def _scatter_all(g: ti.template(), p: ti.template(), law: ti.template(), inv_area):
+    if ti.static(g.p2g_mode == "atomic"):
+        for k in range(p.n):
+            _scatter(g, p, law, k, inv_area, True)
+    elif ti.static(g.p2g_mode == "serial"):
+        ti.loop_config(serialize=True)
+        for k in range(p.n):
+            _scatter(g, p, law, k, inv_area, False)
+    else:
+        rows = ti.static((2 * g.ry + 1) * (p.nby // g.ny))     # bin rows per stripe
+        nstripes = ti.static((p.nby + rows - 1) // rows)
+        for colour in ti.static(range(2)):
+            for t in range((nstripes - colour + 1) // 2):
+                s = 2 * t + colour
+                q0 = p.cell_start[s * rows * p.nbx]
+                q1 = p.cell_start[ti.min((s + 1) * rows, p.nby) * p.nbx]
+                for q in range(q0, q1):
+                    _scatter(g, p, law, p.order[q], inv_area, False)
 
 
 @ti.func
@@ -92,12 +136,7 @@ def p2g_stage(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.t
         g.concentration[i, j] = 0.0
         g.strength_raw[i, j] = 0.0
     inv_area = 1.0 / (g.dx * g.dy)
-    # On the CPU the scatter runs serially: Taichi's CPU float atomics are compare-and-swap
-    # loops, slower than one core without them (measured: 1.9 vs 5.2 ms for 1e4 particles
-    # on 2 cores); GPU backends scatter in parallel with atomics.
-    ti.loop_config(serialize=not g.gpu)
-    for k in range(p.n):
-        _scatter(g, p, law, k, inv_area)
+    _scatter_all(g, p, law, inv_area)
     ti.loop_config(serialize=g.serial)
     for i, j in ti.ndrange(g.nx, g.ny):
         h = g.mass[i, j] / phys.rho_ice
@@ -164,19 +203,23 @@ def reflect(x, length):
 
 
 @ti.func
-def g2p_drift_stage(g: ti.template(), p: ti.template(), dt):
-    """Eq. (14-16): grid velocity onto the particles, then move them by ``dt``.
+def g2p_stage(g: ti.template(), p: ti.template()):
+    """Eq. (14-15): the grid velocity onto the particles."""
+    ti.loop_config(serialize=p.serial)
+    for k in range(p.n):
+        p.u[k] = sample_u(g, p.x[k], p.y[k])
+        p.v[k] = sample_v(g, p.x[k], p.y[k])
 
-    A move that would end in a land cell is dropped along that axis."""
+
+@ti.func
+def drift_stage(g: ti.template(), p: ti.template(), dt):
+    """Eq. (16): move the particles by ``dt``; a move that would end in a land cell is
+    dropped along that axis, and the walls reflect."""
     ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         x, y = p.x[k], p.y[k]
-        u = sample_u(g, x, y)
-        v = sample_v(g, x, y)
-        p.u[k] = u
-        p.v[k] = v
-        xn = reflect(x + dt * u, g.length_x)
-        yn = reflect(y + dt * v, g.length_y)
+        xn = reflect(x + dt * p.u[k], g.length_x)
+        yn = reflect(y + dt * p.v[k], g.length_y)
         if ti.static(g.has_land):
             i0, j0 = int(x / g.dx), int(y / g.dy)
             i1, j1 = int(xn / g.dx), int(yn / g.dy)
@@ -191,9 +234,22 @@ def g2p_drift_stage(g: ti.template(), p: ti.template(), dt):
 
 @ti.kernel
 def p2g(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
+    if ti.static(g.p2g_mode == "stripes"):
+        sph.bin_stage(g, p)                 # stand-alone use: positions may be new
     p2g_stage(g, p, law, phys)
 
 
 @ti.kernel
+def g2p(g: ti.template(), p: ti.template()):
+    g2p_stage(g, p)
+
+
+@ti.kernel
+def drift(g: ti.template(), p: ti.template(), dt: float):
+    drift_stage(g, p, dt)
+
+
+@ti.kernel
 def g2p_drift(g: ti.template(), p: ti.template(), dt: float):
-    g2p_drift_stage(g, p, dt)
+    g2p_stage(g, p)
+    drift_stage(g, p, dt)
