@@ -83,7 +83,7 @@ def _cmd_render(args) -> int:
 
     from .config import tomllib
 
-    from .render import render_run
+    from .render import load_particles, render_run
     path = Path(args.run_dir) / "fields.nc"
     if not path.is_file():
         return _fail(f"{path}: not found; allowed: a run directory written by taichi-ice run")
@@ -93,7 +93,15 @@ def _cmd_render(args) -> int:
         cfg = load_case(tomllib.loads(ds.attrs["configuration"]))
     except (OSError, KeyError, ValueError) as exc:
         return _fail(f"{path}: not a taichi_ice output file ({exc})")
-    for p in render_run(ds, cfg, Path(args.run_dir)):
+    ppath, particles = Path(args.run_dir) / "particles.nc", None
+    if ppath.is_file():
+        try:
+            particles = load_particles(ppath)
+        except (OSError, KeyError, ValueError, RuntimeError) as exc:
+            msg = " ".join(str(exc).split())[:300]
+            return _fail(f"{ppath}: unreadable; expected a particles.nc written by "
+                         f"taichi-ice run ({type(exc).__name__}: {msg})")
+    for p in render_run(ds, cfg, Path(args.run_dir), particles):
         print(p)
     return 0
 

@@ -63,12 +63,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "description": Key(str, "", doc="free text, copied into the output"),
     },
     "domain": {
+        "kind": Key(str, "basin", choices=("basin", "arctic"),
+                    doc="basin: a closed all-water rectangle; arctic: the EPSG:3413 plane "
+                        "from arctic.x_min, arctic.y_min with real land and March-like ice"),
         "length_x": _pos("m", 20000.0, "basin length in x (west-east)"),
         "length_y": _pos("m", 20000.0, "basin length in y (south-north)"),
     },
     "grid": {
         "dx": _pos("m", 400.0, "cell size in x; must divide domain.length_x"),
-        "dy": _pos("m", 400.0, "cell size in y; must divide domain.length_y"),
+        "dy": Key(float, None, "m", lo=0.0, open_lo=True,
+                  doc="cell size in y; must divide domain.length_y; default: grid.dx"),
     },
     "particles": {
         "per_cell": Key(int, 2, "", lo=1, hi=16, doc="n for n x n particles per cell"),
@@ -91,6 +95,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "concentration": Key(float, 1.0, "1", lo=0.0, hi=1.0, doc="initial concentration N"),
     },
     "wind": {
+        "kind": Key(str, "uniform", choices=("uniform", "arctic"),
+                    doc="uniform (wind.speed, wind.direction) or the idealised Arctic "
+                        "Beaufort high + travelling cyclone ([arctic])"),
         "speed": Key(float, 0.0, "m/s", lo=0.0, hi=100.0, doc="uniform wind speed"),
         "direction": Key(float, 270.0, "degree", lo=0.0, hi=360.0,
                          doc="meteorological: where the wind blows from; 270 = from the west"),
@@ -130,6 +137,30 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "zeta_max_factor": _pos("s", 2.5e8, "proportional cap: zeta_max = factor * P"),
         "delta_min": _pos("1/s", 2e-9, "floor of the deformation rate Delta"),
         "advection": Key(bool, True, doc="keep the momentum advection terms (Eq. 10, 11)"),
+    },
+    "arctic": {
+        "x_min": Key(float, -3.2e6, "m", lo=-6e6, hi=6e6,
+                     doc="EPSG:3413 easting of the domain's west edge"),
+        "y_min": Key(float, -3.2e6, "m", lo=-6e6, hi=6e6,
+                     doc="EPSG:3413 northing of the domain's south edge"),
+        "edge_lat": Key(float, 56.0, "degree_north", lo=40.0, hi=90.0,
+                        doc="ice-edge latitude on the Pacific and Canadian side"),
+        "atlantic_lat": Key(float, 77.0, "degree_north", lo=40.0, hi=90.0,
+                            doc="ice-edge latitude at 15 E (the Atlantic inflow)"),
+        "h_base": _pos("m", 1.2, "pack-ice thickness away from the thick-ice bump"),
+        "h_bump": Key(float, 3.3, "m", lo=0.0, hi=20.0,
+                      doc="extra thickness north of Greenland / Ellesmere (85 N, 70 W)"),
+        "h_edge": _pos("m", 0.5, "ice thickness at the edge"),
+        "beaufort_speed": Key(float, 8.0, "m/s", lo=0.0, hi=50.0,
+                              doc="peak wind of the Beaufort high (76 N, 150 W)"),
+        "beaufort_radius": _pos("m", 8.0e5, "radius of the Beaufort high's peak wind"),
+        "cyclone_speed": Key(float, 15.0, "m/s", lo=0.0, hi=60.0,
+                             doc="peak wind of the travelling cyclone"),
+        "cyclone_radius": _pos("m", 4.0e5, "radius of the cyclone's peak wind"),
+        "cyclone_track_speed": Key(float, 8.0, "m/s", lo=0.0, hi=50.0,
+                                   doc="speed of the cyclone centre from 70 N 0 E to 85 N 120 E"),
+        "inflow_angle": Key(float, 20.0, "degree", lo=0.0, hi=60.0,
+                            doc="cross-isobar turning of the surface wind"),
     },
     "solver": {
         "iterations": Key(int, 2, "", lo=1, hi=200,
@@ -255,6 +286,8 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
 
     if not cfg["case"]["name"]:
         cfg["case"]["name"] = stem
+    if cfg["grid"]["dy"] is None:
+        cfg["grid"]["dy"] = cfg["grid"]["dx"]
     _check_consistency(src, cfg)
     return cfg
 
@@ -279,9 +312,25 @@ def _check_consistency(src: str, cfg: dict) -> None:
     if t["dt"] > t["duration"]:
         raise ConfigError(f"{src}: key 'time.dt' = {t['dt']:g} exceeds time.duration = "
                           f"{t['duration']:g}; allowed: 0 < dt <= duration (s)")
+    if cfg["wind"]["kind"] == "arctic" and cfg["domain"]["kind"] != "arctic":
+        raise ConfigError(f"{src}: key 'wind.kind' = 'arctic' needs domain.kind = 'arctic'; "
+                          "allowed: 'uniform' for a basin")
+    if cfg["domain"]["kind"] == "arctic":
+        a = cfg["arctic"]
+        for axis, lo, length in (("x", a["x_min"], d["length_x"]), ("y", a["y_min"], d["length_y"])):
+            if lo + length > 6e6:
+                raise ConfigError(f"{src}: the domain reaches {axis} = {lo + length:g} m; allowed: "
+                                  f"arctic.{axis}_min + domain.length_{axis} <= 6e6 (EPSG:3413)")
     if p["smoothing_min"] > p["smoothing_max"]:
         raise ConfigError(f"{src}: key 'particles.smoothing_min' exceeds "
                           "particles.smoothing_max; allowed: min <= max")
+
+
+def origin(cfg: dict) -> tuple[float, float]:
+    """Projected coordinates of the domain's south-west corner: (0, 0) for a basin."""
+    if cfg["domain"]["kind"] == "arctic":
+        return cfg["arctic"]["x_min"], cfg["arctic"]["y_min"]
+    return 0.0, 0.0
 
 
 def grid_shape(cfg: dict) -> tuple[int, int]:

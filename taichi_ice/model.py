@@ -17,7 +17,7 @@ import numpy as np
 import taichi as ti
 
 from . import backend
-from .config import grid_shape
+from .config import ConfigError, grid_shape, origin
 from .grid import Grid
 from .kernels import momentum, rheology, sph, transfer
 from .particles import Particles, lattice
@@ -110,10 +110,23 @@ class Model:
         self.cfg = cfg
         nx, ny = grid_shape(cfg)
         dx, dy = cfg["grid"]["dx"], cfg["grid"]["dy"]
+        npc = cfg["particles"]["per_cell"]
+        self.geography = None
+        if cfg["domain"]["kind"] == "arctic":
+            from .arctic import Geography
+            self.geography = geo = Geography(cfg)
+            mask = 1 - geo.land
+            h_cell, n_cell = geo.thickness, geo.concentration
+        else:
+            shape = (nx, ny)
+            h_cell = np.full(shape, cfg["ice"]["thickness"])
+            n_cell = np.full(shape, cfg["ice"]["concentration"])
         g = self.grid = Grid(nx, ny, dx, dy)
         g.has_land = mask is not None and not np.all(np.asarray(mask) != 0)
         if mask is not None:
             g.set_mask(mask)
+        self.land_mask = 1 - g.mask.to_numpy()                   # 1 on land, (nx, ny)
+        g.x_origin, g.y_origin = origin(cfg)                       # projected SW corner
         g.kernel_width = 0.5 * (dx + dy)                          # l of Eq. 14-15
         g.rx = max(1, math.ceil(2.0 * g.kernel_width / dx))       # stencil half-widths
         g.ry = max(1, math.ceil(2.0 * g.kernel_width / dy))
@@ -128,11 +141,18 @@ class Model:
         self.steps = 0
         self.launches = 0                       # kernel launches by step()
 
-        npc = cfg["particles"]["per_cell"]
-        x, y = lattice(nx, ny, dx, dy, npc, mask)
+        # particles: n x n per water cell with ice, carrying their cell's h_i and N
+        ice = (1 - self.land_mask) * (n_cell > 0) * (h_cell > 0)
+        if not ice.any():
+            raise ConfigError("the case has no ice to simulate: every cell is land or "
+                              "ice-free (domain, ice)")
+        x, y = lattice(nx, ny, dx, dy, npc, ice)
+        ci = np.minimum((x // dx).astype(np.int64), nx - 1)
+        cj = np.minimum((y // dy).astype(np.int64), ny - 1)
+        h0, n0 = h_cell[ci, cj], n_cell[ci, cj]
+        del ci, cj
         split = 2                                                 # SPH bins per cell
         self.particles = p = Particles(len(x), (split * nx, split * ny), (dx / split, dy / split))
-        h0, n0 = cfg["ice"]["thickness"], cfg["ice"]["concentration"]
         rho = self.phys.rho_ice
         sx, sy = dx / npc, dy / npc
         dens = rho * h0 * n0
@@ -140,12 +160,25 @@ class Model:
         p.put(x=x, y=y, u=0.0, v=0.0, mass=dens * sx * sy, ice_thickness=h0,
               concentration=n0, density=dens, density0=dens, smoothing_length=l0,
               smoothing_length0=l0)
+        del x, y, h0, n0, dens
         self.set_uniform_forcing(*wind_vector(cfg["wind"]["speed"], cfg["wind"]["direction"]),
                                  *current_vector(cfg["current"]["speed"],
                                                  cfg["current"]["direction"]))
+        self.wind = None
+        if cfg["wind"]["kind"] == "arctic":
+            from .arctic import wind_from_config
+            self.wind = wind_from_config(cfg)
+            self.update_forcing()
         sph.bin_particles(g, p)
         _begin_half_step(g, p, self.law, self.phys)   # the grid at t = 0 (same kernel as
         rheology.viscosities(g, self.law, self.phys)  # every half-step: compiled once)
+
+    def update_forcing(self) -> None:
+        """Time-dependent forcing at the middle of the coming step."""
+        if self.wind is not None:
+            g = self.grid
+            cx, cy = self.wind.centre(self.time + 0.5 * self.dt)
+            self._launch(self.wind.fill, g, g.x_origin, g.y_origin, cx, cy)
 
     def set_uniform_forcing(self, wind_u: float, wind_v: float,
                             current_u: float = 0.0, current_v: float = 0.0) -> None:
@@ -158,6 +191,7 @@ class Model:
 
     def step(self) -> None:
         """Advance the model by one time step dt: two half-steps."""
+        self.update_forcing()
         self.half_step(first=True)
         self.half_step(first=False)
         self.steps += 1

@@ -62,14 +62,50 @@ def grid_snapshot(model) -> dict[str, np.ndarray]:
     return {k: np.ascontiguousarray(a.T) for k, a in raw.items()}
 
 
+# EPSG:3413 as a CF grid mapping (NSIDC Sea Ice Polar Stereographic North)
+EPSG3413 = {"grid_mapping_name": "polar_stereographic",
+            "straight_vertical_longitude_from_pole": -45.0,
+            "latitude_of_projection_origin": 90.0, "standard_parallel": 70.0,
+            "false_easting": 0.0, "false_northing": 0.0,
+            "semi_major_axis": 6378137.0, "inverse_flattening": 298.257223563,
+            "crs_wkt_name": "EPSG:3413"}
+
+
+def static_fields(model) -> dict:
+    """Time-independent variables of ``fields.nc``: ``land_mask`` for every case, and for a
+    geographic domain ``lon``, ``lat`` and the ``crs`` grid mapping.  Each entry is
+    (dims, values, attrs)."""
+    out = {"land_mask": (("y", "x"), model.land_mask.T.astype(np.int8),
+                         {"units": "1", "long_name": "land mask: 1 on land, 0 water",
+                          "flag_values": np.array([0, 1], np.int8),
+                          "flag_meanings": "water land"})}
+    geo = model.geography
+    if geo is not None:
+        out["lon"] = (("y", "x"), geo.lon.T, {"units": "degrees_east", "long_name": "longitude",
+                                              "standard_name": "longitude"})
+        out["lat"] = (("y", "x"), geo.lat.T, {"units": "degrees_north", "long_name": "latitude",
+                                              "standard_name": "latitude"})
+        out["crs"] = ((), np.int32(0), dict(EPSG3413))
+    return out
+
+
+def axes(model) -> dict:
+    """Cell-centre coordinates: projected metres (EPSG:3413 for the Arctic), from the
+    domain's south-west corner for a basin."""
+    g = model.grid
+    return {"x": g.x_centres() + g.x_origin, "y": g.y_centres() + g.y_origin}
+
+
 class FieldSeries:
     """Field snapshots on (time, y, x): kept in memory, and appended to ``path`` when given
     (NetCDF4, flushed after every record so an interrupted run keeps what it wrote)."""
 
     def __init__(self, model, path: Path | None, attrs: dict):
-        g = model.grid
-        self.x, self.y = g.x_centres(), g.y_centres()
+        ax = axes(model)
+        self.x, self.y = ax["x"], ax["y"]
         self.attrs = attrs
+        self.static = static_fields(model)
+        self.geographic = model.geography is not None
         self.times: list[float] = []
         self.records: dict[str, list[np.ndarray]] = {k: [] for k in FIELD_VARS}
         self.path = Path(path) if path is not None else None
@@ -90,10 +126,21 @@ class FieldSeries:
             t = nc.createVariable("time", "f8", ("time",))
             t.setncatts({"units": "s", "long_name": "time since the start of the run",
                          "axis": "T"})
+            for name, (dims, vals, vattrs) in self.static.items():
+                dtype = np.asarray(vals).dtype
+                var = nc.createVariable(name, dtype, dims, zlib=bool(dims), complevel=1)
+                var.setncatts(vattrs)
+                var[...] = vals
             for name, entry in FIELD_VARS.items():
                 var = nc.createVariable(name, "f4" if name == "strength" else "f8",
                                         ("time", "y", "x"), zlib=True, complevel=1)
-                var.setncatts(_attrs(entry))
+                var.setncatts(self._var_attrs(entry))
+
+    def _var_attrs(self, entry: tuple) -> dict:
+        a = _attrs(entry)
+        if self.geographic:
+            a.update(grid_mapping="crs", coordinates="lat lon")
+        return a
 
     def append(self, time: float, snap: dict[str, np.ndarray]) -> None:
         self.times.append(float(time))
@@ -112,19 +159,24 @@ class FieldSeries:
             self._nc = None
 
     def dataset(self) -> xr.Dataset:
-        ds = xr.Dataset(
-            {k: (("time", "y", "x"), np.stack(v), _attrs(FIELD_VARS[k]))
-             for k, v in self.records.items()},
-            coords={"time": ("time", np.array(self.times),
-                             {"units": "s", "long_name": "time since the start of the run"}),
-                    "y": ("y", self.y, {"units": "m", "long_name": "y of cell centres"}),
-                    "x": ("x", self.x, {"units": "m", "long_name": "x of cell centres"})},
-            attrs=self.attrs)
-        return ds
+        data = {k: (("time", "y", "x"), np.stack(v), self._var_attrs(FIELD_VARS[k]))
+                for k, v in self.records.items()}
+        data.update({k: v for k, v in self.static.items() if k not in ("lon", "lat")})
+        coords = {"time": ("time", np.array(self.times),
+                           {"units": "s", "long_name": "time since the start of the run"}),
+                  "y": ("y", self.y, {"units": "m", "long_name": "y of cell centres",
+                                      "standard_name": "projection_y_coordinate"}),
+                  "x": ("x", self.x, {"units": "m", "long_name": "x of cell centres",
+                                      "standard_name": "projection_x_coordinate"})}
+        coords.update({k: v for k, v in self.static.items() if k in ("lon", "lat")})
+        return xr.Dataset(data, coords=coords, attrs=self.attrs)
 
 
 def particles_dataset(model, attrs: dict) -> xr.Dataset:
+    """The particles in seeding order, positions in the fields' projected coordinates."""
     data = model.particles.to_numpy()
+    data["x"] = data["x"] + model.grid.x_origin
+    data["y"] = data["y"] + model.grid.y_origin
     return xr.Dataset({k: (("particle",), data[k], _attrs(e)) for k, e in PARTICLE_VARS.items()},
                       attrs={**attrs, "time": model.time, "time_units": "s"})
 

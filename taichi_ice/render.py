@@ -3,7 +3,10 @@
 ``thickness_NNNN.png``: the mean-thickness map with velocity arrows at each output time
 (Fig. 3 of the paper); ``profile.png``: for a ridging case (drag along x, no Coriolis),
 the width-averaged thickness at several times against the analytic ridge of Eq. (21)
-(Fig. 2).
+(Fig. 2).  With particle data (in memory or ``particles.nc``): ``particles_thickness.png``
+and ``particles_concentration.png``, splatted in Taichi (:mod:`taichi_ice.splat`) at exactly
+the image's pixel size, and ``particles_*_figure.png``, the same picture on axes in km with
+a colour bar.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .analytic import ridge_profile  # noqa: E402
+from .splat import LAND  # noqa: E402  (one land colour for maps and splats)
 
 
 def is_ridging_case(cfg: dict) -> bool:
@@ -40,7 +44,11 @@ def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
     ice = conc > 1e-3
     pc = ax.pcolormesh(x, y, np.where(ice, h, np.nan), shading="nearest", cmap="viridis",
                        vmin=0.0, vmax=vmax)
-    fig.colorbar(pc, ax=ax, label="mean ice thickness (m); grey: open water")
+    if "land_mask" in ds and int(ds["land_mask"].max()) > 0:
+        land = ds["land_mask"].values
+        ax.pcolormesh(x, y, np.where(land > 0, 1.0, np.nan), shading="nearest",
+                      cmap=matplotlib.colors.ListedColormap([LAND]), vmin=0.0, vmax=1.0)
+    fig.colorbar(pc, ax=ax, label="mean ice thickness (m); grey: open water, tan: land")
     step = max(1, int(round(max(len(x), len(y)) / 25)))
     sl = (slice(None, None, step), slice(None, None, step))
     speed = np.where(ice, np.hypot(u, v), 0.0)
@@ -106,8 +114,59 @@ def ridge_metrics(ds, cfg: dict, index: int = -1) -> dict:
             "wall_model": float(prof[wall]), "wall_analytic": float(ana[wall])}
 
 
-def render_run(ds, cfg: dict, out: Path) -> list[Path]:
-    """All pictures of a run into ``out``; returns their paths."""
+PARTICLE_FIELDS = ("x", "y", "mass", "density", "ice_thickness", "concentration")
+
+
+def load_particles(path: Path) -> dict:
+    """The splat inputs from a ``particles.nc``; OSError / KeyError / ValueError if the
+    file is unreadable or lacks a variable."""
+    import xarray as xr
+    with xr.open_dataset(path) as pds:
+        data = {k: np.asarray(pds[k].values).reshape(-1) for k in PARTICLE_FIELDS}
+    n = {k: v.size for k, v in data.items()}
+    if len(set(n.values())) > 1:
+        raise ValueError(f"particle variables differ in length: {n}")
+    return data
+
+
+def land_mask_of(ds):
+    """The fields dataset's ``land_mask`` (dims (y, x), 1 = land) as (nx, ny), or None."""
+    if "land_mask" not in ds:
+        return None
+    lm = ds["land_mask"]
+    if "time" in lm.dims:
+        lm = lm.isel(time=-1)
+    return np.asarray(lm.transpose("y", "x").values).T
+
+
+def particle_pictures(particles: dict, cfg: dict, out: Path, land_mask=None,
+                      long_side: int = 1000) -> list[Path]:
+    """``particles_<q>.png`` (the splat, row 0 north) and ``particles_<q>_figure.png`` for
+    thickness and concentration."""
+    from . import backend
+    if not backend.current():
+        backend.init("cpu")
+    from .splat import QUANTITIES, save_figure, save_png, splatter
+    from .config import origin
+    lx, ly = cfg["domain"]["length_x"], cfg["domain"]["length_y"]
+    x0, y0 = origin(cfg)                       # files hold projected positions
+    sp = splatter(lx, ly, long_side=long_side, land_mask=land_mask)
+    sp.add(np.asarray(particles["x"]) - x0, np.asarray(particles["y"]) - y0,
+           *(particles[k] for k in PARTICLE_FIELDS[2:]))
+    paths = []
+    for q, (_, label) in QUANTITIES.items():
+        rgb, vmin, vmax = sp.rgb(q)
+        paths.append(save_png(rgb, out / f"particles_{q}.png", vmin, vmax, label))
+        n = np.asarray(particles["x"]).size
+        paths.append(save_figure(rgb, out / f"particles_{q}_figure.png", lx, ly, vmin, vmax,
+                                 label, title=f"{cfg['case']['name']}: {n} particles"))
+    return paths
+
+
+def render_run(ds, cfg: dict, out: Path, particles: dict | None = None) -> list[Path]:
+    """All pictures of a run into ``out``; returns their paths.  ``particles``: dict of
+    numpy arrays (x, y, mass, density, ice_thickness, concentration); None reads
+    ``out/particles.nc`` where it exists (no particle pictures otherwise)."""
     out = Path(out)
     for old in out.glob("thickness_*.png"):         # no stale frames from an earlier run
         old.unlink()
@@ -121,4 +180,8 @@ def render_run(ds, cfg: dict, out: Path) -> list[Path]:
         p = out / "profile.png"
         ridge_figure(ds, cfg, p)
         paths.append(p)
+    if particles is None and (out / "particles.nc").is_file():
+        particles = load_particles(out / "particles.nc")
+    if particles is not None:
+        paths += particle_pictures(particles, cfg, out, land_mask_of(ds))
     return paths

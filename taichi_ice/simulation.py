@@ -93,11 +93,14 @@ class Simulation:
         }
         ds = fields.dataset()
         if self.out is not None:
-            write_particles(self.out / "particles.nc", particles_dataset(m, self.attrs))
+            pds = particles_dataset(m, self.attrs)
+            write_particles(self.out / "particles.nc", pds)
             write_summary(self.out / "summary.json", self.summary)
             if self.cfg["output"]["pictures"]:
-                from .render import render_run
-                render_run(ds, self.cfg, self.out)
+                from .render import PARTICLE_FIELDS, render_run
+                render_run(ds, self.cfg, self.out,
+                           particles={k: pds[k].values for k in PARTICLE_FIELDS})
+            del pds
         return ds
 
     def _check_finite(self, snap: dict) -> None:

@@ -50,3 +50,9 @@ def cpu_arch():
 def fp_tol(arch):
     """Round-off scale of the backend's default precision."""
     return 1e-12 if backend.default_fp(arch) == "f64" else 2e-6
+
+
+@pytest.fixture(scope="module")
+def cpu_module():
+    """``cpu_arch`` for module-scoped fixtures (e.g. one run shared by several tests)."""
+    return _start("cpu")

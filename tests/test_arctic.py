@@ -1,0 +1,88 @@
+"""The Arctic case (cases/arctic.toml): a simulated day at 25 km on the CPU, the land mask
+at known places, no particle on land, and the particle count of the 2.5 km grid."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from taichi_ice import arctic
+from taichi_ice.config import load_case
+from taichi_ice.simulation import Simulation
+
+CASE = Path(__file__).resolve().parents[1] / "cases" / "arctic.toml"
+
+# (name, lon, lat, land?) -- points well inside land or sea at 25 km
+PLACES = [("Greenland interior", -40.0, 72.0, 1), ("North Pole", 0.0, 90.0, 0),
+          ("Svalbard (Spitsbergen)", 16.0, 78.7, 1), ("Fram Strait", 0.0, 79.0, 0),
+          ("Beaufort Sea", -145.0, 75.0, 0), ("Siberia", 100.0, 65.0, 1)]
+
+
+@pytest.fixture(scope="module")
+def day_run(tmp_path_factory, cpu_module):
+    out = tmp_path_factory.mktemp("arctic")
+    cfg = load_case(CASE, ["grid.dx=25000", "time.duration=86400", "output.interval=43200"])
+    sim = Simulation(cfg, out)
+    sim.run()
+    return cfg, sim, out
+
+
+def _cell(ds, lon, lat):
+    X, Y = arctic.project(lon, lat)
+    i = int(np.argmin(np.abs(ds["x"].values - X)))
+    j = int(np.argmin(np.abs(ds["y"].values - Y)))
+    return j, i
+
+
+def test_land_mask_at_known_places(day_run):
+    _, _, out = day_run
+    with xr.open_dataset(out / "fields.nc") as ds:
+        assert ds["crs"].attrs["grid_mapping_name"] == "polar_stereographic"
+        assert ds["thickness"].attrs["grid_mapping"] == "crs"
+        for name, lon, lat, land in PLACES:
+            j, i = _cell(ds, lon, lat)
+            assert int(ds["land_mask"][j, i]) == land, name
+            # the cell found really is where it should be (lat/lon written by the run)
+            assert abs(float(ds["lat"][j, i]) - lat) < 0.5, name
+        # an ocean-covered pole and a Greenland ice sheet are not enough: the mask is
+        # about half land over this square, as the geography says (GLOBE at 1 km)
+        frac = float(ds["land_mask"].mean())
+        assert 0.4 < frac < 0.6, frac
+
+
+def test_no_particle_on_land_and_mass_conserved(day_run):
+    cfg, sim, out = day_run
+    m = sim.model
+    with xr.open_dataset(out / "particles.nc") as pds, xr.open_dataset(out / "fields.nc") as ds:
+        x0, y0 = cfg["arctic"]["x_min"], cfg["arctic"]["y_min"]
+        dx = cfg["grid"]["dx"]
+        i = ((pds["x"].values - x0) // dx).astype(int)
+        j = ((pds["y"].values - y0) // dx).astype(int)
+        land = ds["land_mask"].values
+        assert land[j, i].sum() == 0
+        n = pds.sizes["particle"]
+        assert n == arctic.particle_count(cfg) == m.particles.n
+        # the ice moved (the cyclone drives the Greenland Sea ice at several cm/s) ...
+        speed = np.hypot(pds["u"].values, pds["v"].values)
+        assert 0.05 < speed.max() < 1.5
+        assert np.isfinite(ds["thickness"].values).all()
+    s = sim.summary
+    assert abs(s["mass_final"] - s["mass_initial"]) <= 1e-12 * s["mass_initial"]
+    assert abs(s["grid_mass_final"] - s["mass_final"]) <= 1e-6 * s["mass_final"]
+
+
+def test_pictures_of_the_run(day_run):
+    _, _, out = day_run
+    import matplotlib.image as mpimg
+    img = mpimg.imread(out / "particles_thickness.png")
+    assert img.shape[:2] == (1000, 1000)
+    assert (out / "thickness_0002.png").is_file()
+
+
+def test_a_2500_m_grid_with_5x5_per_cell_gives_about_1e8_particles():
+    """The resolution Arctic users run on a GPU: ~6e7 particles (the ~1.4e7 km2 of
+    March ice in the square at 6.25 km2 per cell and 25 particles per cell)."""
+    cfg = load_case(CASE, ["grid.dx=2500"])
+    assert cfg["grid"]["dy"] == 2500.0
+    n = arctic.particle_count(cfg)
+    assert 4e7 < n < 2e8, n

@@ -1,0 +1,264 @@
+"""Benchmark of full half-steps on a synthetic ice-covered basin (a maintainer's tool).
+
+    python tools/bench.py --particles 1e6 [--arch cpu] [--fp f64] [--steps 5] --json
+    python tools/bench.py --table [--arch cpu]          # sweep N, markdown table
+    python tools/bench.py --particles 1e6 --peers       # + NumPy and Numba baselines
+
+The basin is square, ``--per-cell`` squared particles per 1 km cell, compact 0.5 m ice
+(Shen strength) under a 10 m/s wind from 240 degrees, with Coriolis.  After ``--warm``
+steps (compilation, a moving ice cover), it times ``--steps`` steps of the fused model
+half-steps (median of the half-steps, each synchronised) and then the same half-step
+split into one kernel per phase.  ``--table`` runs each N in a fresh process (so each
+row's peak RSS is its own).  ``--peers`` runs the transfer phases written plainly in
+NumPy and Numba (``tools/baselines.py``) on the same particles, checks they agree with
+taichi_ice and prints the time ratios.  ``--p2g`` chooses the P2G scatter strategy.
+"""
+
+import argparse
+import json
+import math
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+sys.path.insert(0, ROOT)
+os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")
+os.environ.setdefault("TI_LOG_LEVEL", "warn")
+
+import numpy as np  # noqa: E402
+import taichi as ti  # noqa: E402
+
+from taichi_ice import backend  # noqa: E402
+from taichi_ice.config import load_case  # noqa: E402
+from taichi_ice.kernels import rheology, sph, transfer  # noqa: E402
+from taichi_ice.model import Model, _u_lines, _v_lines  # noqa: E402
+from taichi_ice.particles import bytes_per_particle  # noqa: E402
+
+PHASES = ("p2g", "momentum", "g2p", "drift", "sort", "density", "thickness")
+TABLE_N = {"cpu": (1e4, 1e5, 1e6, 1e7), "gpu": (1e6, 1e7, 1e8)}
+
+
+def basin(particles: float, per_cell: int, p2g: str) -> dict:
+    cells = max(16, int(round(math.sqrt(particles / per_cell ** 2))))
+    dx = 1000.0
+    return load_case({
+        "case": {"name": "bench"},
+        "domain": {"length_x": cells * dx, "length_y": cells * dx},
+        "grid": {"dx": dx, "dy": dx},
+        "particles": {"per_cell": per_cell},
+        "time": {"dt": 60.0, "duration": 3600.0},
+        "ice": {"thickness": 0.5, "concentration": 1.0},
+        "wind": {"speed": 10.0, "direction": 240.0},
+        "physics": {"coriolis": 1.46e-4},
+        "solver": {"p2g": p2g},
+    })
+
+
+@ti.kernel
+def _p2g(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
+    transfer.p2g_stage(g, p, law, phys)
+
+
+@ti.kernel
+def _strength(p: ti.template(), law: ti.template()):
+    for k in range(p.n):     # per-particle strength resultant, for the baselines
+        p.scratch[k] = p.mass[k] * law.particle_factor(p.ice_thickness[k],
+                                                       p.concentration[k])
+
+
+def _timed(fn) -> float:
+    ti.sync()
+    t0 = time.perf_counter()
+    fn()
+    ti.sync()
+    return time.perf_counter() - t0
+
+
+def phase_calls(m: Model, first: bool) -> dict:
+    """The half-step as one callable per phase (the fused kernels do the same work)."""
+    g, p, law, phys = m.grid, m.particles, m.law, m.phys
+    dt = 0.5 * m.dt
+    sweeps = (_u_lines, _v_lines) if first else (_v_lines, _u_lines)
+
+    def momentum():
+        for _ in range(m.iterations):
+            rheology.viscosities(g, law, phys)
+            for sweep in sweeps:
+                for parity in (0, 1):
+                    sweep(g, phys, dt, parity)
+    return {"p2g": lambda: _p2g(g, p, law, phys), "momentum": momentum,
+            "g2p": lambda: transfer.g2p(g, p), "drift": lambda: transfer.drift(g, p, dt),
+            "sort": lambda: sph.bin_particles(g, p),
+            "density": lambda: sph.density(g, p, phys),
+            "thickness": lambda: sph.thickness(p, phys)}
+
+
+def measure(args) -> tuple[dict, Model]:
+    state = backend.init(args.arch, args.fp, threads=args.threads)
+    cfg = basin(args.particles, args.per_cell, args.p2g)
+    m = Model(cfg)
+    for _ in range(args.warm):
+        m.step()
+    ti.sync()
+    halves, launches0 = [], m.launches
+    for _ in range(args.steps):
+        for first in (True, False):
+            halves.append(_timed(lambda: m.half_step(first)))
+        m.steps += 1
+        if m.reorder_interval and m.steps % m.reorder_interval == 0:
+            halves[-1] += _timed(m.reorder)
+    launches = (m.launches - launches0) / len(halves)
+    phases = {k: [] for k in PHASES}
+    for _ in range(args.steps):
+        for first in (True, False):
+            for name, call in phase_calls(m, first).items():
+                phases[name].append(_timed(call))
+    median = statistics.median(halves)
+    n, g = m.particles.n, m.grid
+    res = {
+        "particles": n, "grid": [g.ny, g.nx], "arch": state["arch"], "fp": state["fp"],
+        "p2g_mode": g.p2g_mode, "threads": args.threads or os.cpu_count(),
+        "seconds_per_half_step": median,
+        "particle_half_steps_per_second": n / median,
+        "phases": {k: statistics.median(v) for k, v in phases.items()},
+        "kernel_launches_per_half_step": launches,
+        "bytes_per_particle": bytes_per_particle(state["fp"]),
+        "grid_bytes_per_particle": _grid_bytes(m) / n,
+        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+    }
+    return res, m
+
+
+def _grid_bytes(m: Model) -> int:
+    """Bytes of every Taichi field owned by the grid and the particles' bin arrays."""
+    total = 0
+    for owner in (m.grid, m.particles):
+        for name, f in vars(owner).items():
+            if isinstance(f, ti.Field) and not (owner is m.particles and f.shape == (m.particles.n,)):
+                size = 4 if f.dtype in (ti.f32, ti.i32) else 8
+                total += size * int(np.prod(f.shape))
+    return total
+
+
+def peers(m: Model, repeat: int = 3) -> dict:
+    """NumPy and Numba baselines of P2G, G2P and the SPH density on the model's particles:
+    agreement with taichi_ice and time ratios (best of ``repeat``)."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import baselines as bl
+    g, p, law, phys = m.grid, m.particles, m.law, m.phys
+    sph.bin_particles(g, p)
+    _strength(p, law)
+    P = {k: getattr(p, k).to_numpy().astype(np.float64) for k in
+         ("x", "y", "mass", "density", "concentration", "smoothing_length", "scratch")}
+    u, v = g.u.to_numpy().astype(np.float64), g.v.to_numpy().astype(np.float64)
+    nx, ny, dx, dy = g.nx, g.ny, g.dx, g.dy
+
+    def best(fn):
+        out, times = None, []
+        for _ in range(repeat):
+            ti.sync()
+            t0 = time.perf_counter()
+            out = fn()
+            ti.sync()
+            times.append(time.perf_counter() - t0)
+        return min(times), out
+
+    t_p2g, _ = best(lambda: _p2g(g, p, law, phys))
+    ref_p2g = (g.mass.to_numpy(), g.concentration.to_numpy())
+    t_g2p, _ = best(lambda: transfer.g2p(g, p))
+    ref_g2p = (p.u.to_numpy(), p.v.to_numpy())
+    l_saved = p.smoothing_length.to_numpy()
+    t_den, _ = best(lambda: (p.smoothing_length.from_numpy(l_saved), sph.density(g, p, phys)))
+    ref_den = p.density.to_numpy()
+
+    def rel(a, b):
+        return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+    out = {"taichi_ice": {"p2g": t_p2g, "g2p": t_g2p, "density": t_den}}
+    for lib in ("numpy", "numba"):
+        f_p2g, f_g2p, f_den = (getattr(bl, f"{k}_{lib}") for k in ("p2g", "g2p", "density"))
+        args_p2g = (P["x"], P["y"], P["mass"], P["density"], P["concentration"],
+                    P["scratch"], nx, ny, dx, dy)
+        args_g2p = (u, v, P["x"], P["y"], nx, ny, dx, dy)
+        args_den = (P["x"], P["y"], P["mass"], l_saved.astype(np.float64), g.length_x,
+                    g.length_y, p.bin_dx, p.bin_dy)
+        if lib == "numba":                              # compile outside the timing
+            for f, a in ((f_p2g, args_p2g), (f_g2p, args_g2p), (f_den, args_den)):
+                f(*a)
+        tp, (gm, gc, _) = best(lambda: f_p2g(*args_p2g))
+        tg, (up, vp) = best(lambda: f_g2p(*args_g2p))
+        td, dens = best(lambda: f_den(*args_den))
+        out[lib] = {"p2g": tp, "g2p": tg, "density": td,
+                    "max_rel_diff": max(rel(gm, ref_p2g[0]), rel(np.minimum(gc, 1.0), ref_p2g[1]),
+                                        rel(up, ref_g2p[0]), rel(vp, ref_g2p[1]),
+                                        rel(dens, ref_den))}
+        tot_t = sum(out["taichi_ice"].values())
+        out[lib]["speedup"] = {k: out[lib][k] / out["taichi_ice"][k] for k in
+                               ("p2g", "g2p", "density")}
+        out[lib]["speedup"]["transfer"] = (tp + tg + td) / tot_t
+    return out
+
+
+def table(args) -> None:
+    gpu = args.arch != "cpu"
+    sizes = [float(s) for s in args.sizes.split(",")] if args.sizes else TABLE_N["gpu" if gpu else "cpu"]
+    rows = []
+    for n in sizes:
+        cmd = [sys.executable, os.path.abspath(__file__), "--json", "--particles", str(n),
+               "--arch", args.arch, "--steps", str(args.steps), "--warm", str(args.warm),
+               "--per-cell", str(args.per_cell), "--p2g", args.p2g]
+        for opt in ("fp", "threads"):
+            if getattr(args, opt):
+                cmd += [f"--{opt}", str(getattr(args, opt))]
+        out = subprocess.run(cmd, capture_output=True, text=True)
+        if out.returncode != 0:
+            print(f"| {n:.0e} | failed: {out.stderr.strip().splitlines()[-1:]} |")
+            continue
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    print(f"| particles | grid | arch/fp | P2G | s per half-step | particle-half-steps/s | "
+          f"ns per particle | " + " | ".join(f"{k} ms" for k in PHASES) +
+          " | launches | B/particle | peak RSS MB |")
+    print("|" + "---|" * (11 + len(PHASES)))
+    for r in rows:
+        ph = " | ".join(f"{1e3 * r['phases'][k]:.3g}" for k in PHASES)
+        print(f"| {r['particles']:.3g} | {r['grid'][1]}x{r['grid'][0]} | {r['arch']}/{r['fp']} | "
+              f"{r['p2g_mode']} | {r['seconds_per_half_step']:.3g} | "
+              f"{r['particle_half_steps_per_second']:.3g} | "
+              f"{1e9 / r['particle_half_steps_per_second']:.3g} | {ph} | "
+              f"{r['kernel_launches_per_half_step']:.2f} | {r['bytes_per_particle']} | "
+              f"{r['peak_rss_bytes'] / 2**20:.0f} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--particles", type=float, default=1e6)
+    ap.add_argument("--arch", default="cpu", choices=backend.ARCHS)
+    ap.add_argument("--fp", choices=backend.FP)
+    ap.add_argument("--threads", type=int)
+    ap.add_argument("--steps", type=int, default=5, help="timed steps (2 half-steps each)")
+    ap.add_argument("--warm", type=int, default=3, help="untimed steps first")
+    ap.add_argument("--per-cell", type=int, default=2, help="n for n x n particles per cell")
+    ap.add_argument("--p2g", default="auto", choices=("auto", "atomic", "serial", "stripes"))
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--table", action="store_true", help="sweep N (--sizes) and print a table")
+    ap.add_argument("--sizes", help="comma-separated N for --table")
+    ap.add_argument("--peers", action="store_true", help="also run the NumPy/Numba baselines")
+    args = ap.parse_args()
+    if args.table:
+        table(args)
+        return
+    res, m = measure(args)
+    if args.peers:
+        res["peers"] = peers(m)
+    if args.json:
+        print(json.dumps(res))
+        return
+    print(json.dumps(res, indent=2))
+
+
+if __name__ == "__main__":
+    main()
