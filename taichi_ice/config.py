@@ -165,9 +165,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "solver": {
         "iterations": Key(int, 2, "", lo=1, hi=200,
                           doc="red-black line-sweep iterations per half-step"),
-        "p2g": Key(str, "auto", choices=("auto", "atomic", "serial", "stripes"),
+        "p2g": Key(str, "auto", choices=("auto", "atomic", "serial", "tiles"),
                    doc="P2G scatter: auto = the fastest measured for the backend "
-                       "(stripes on cpu, atomic on GPUs)"),
+                       "(tiles on cpu, atomic on GPUs)"),
         "reorder_interval": Key(int, 10, "steps", lo=0, hi=100000,
                                 doc="put the particle arrays into bin order every so many "
                                     "steps (0 = never)"),

@@ -131,7 +131,7 @@ class Model:
         g.rx = max(1, math.ceil(2.0 * g.kernel_width / dx))       # stencil half-widths
         g.ry = max(1, math.ceil(2.0 * g.kernel_width / dy))
         mode = cfg["solver"]["p2g"]
-        g.p2g_mode = mode if mode != "auto" else ("atomic" if g.gpu else "stripes")
+        g.p2g_mode = mode if mode != "auto" else ("atomic" if g.gpu else "tiles")
         self.phys = Physics(cfg)
         self.law = rheology.make_strength(self.phys)
         self.dt = cfg["time"]["dt"]

@@ -264,9 +264,50 @@ def test_cell_lists_hold_every_particle_once(arch):
     order, start = p.order.to_numpy(), p.cell_start.to_numpy()
     assert sorted(order) == list(range(p.n))
     x, y = p.x.to_numpy(), p.y.to_numpy()
-    cell = (np.floor(y / p.bin_dy) * p.nbx + np.floor(x / p.bin_dx)).astype(int)
+    cell = (np.floor(x / p.bin_dx) * p.nby + np.floor(y / p.bin_dy)).astype(int)  # column-major
+    assert start[0] == 0 and start[-1] == p.n and np.all(np.diff(start) >= 0)
+    np.testing.assert_array_equal(np.diff(start), np.bincount(cell, minlength=p.nbx * p.nby))
     for c in range(0, p.nbx * p.nby, 7):
         assert sorted(order[start[c]:start[c + 1]]) == sorted(np.flatnonzero(cell == c))
+
+
+@pytest.mark.parametrize("mode", ["serial", "tiles", "atomic"])
+def test_p2g_strategies_agree(arch, fp_tol, mode):
+    """The serial, coloured-tile and atomic scatters put the same numbers on the grid
+    (up to the order of the sums), for particles scattered anywhere, walls included."""
+    rng = np.random.default_rng(11)
+    grids, draw = {}, None
+    for name in ("serial", mode):
+        m = Model(small_case(solver__p2g=name))
+        p = m.particles
+        if draw is None:
+            draw = dict(x=rng.uniform(0, 8000.0, p.n), y=rng.uniform(0, 6000.0, p.n),
+                        ice_thickness=rng.uniform(0.1, 1.0, p.n))
+        p.put(**draw)
+        transfer.p2g(m.grid, p, m.law, m.phys)
+        grids[name] = (m.grid.mass.to_numpy(), m.grid.strength_raw.to_numpy())
+    for a, b in zip(grids["serial"], grids[mode]):
+        np.testing.assert_allclose(b, a, rtol=50 * fp_tol, atol=50 * fp_tol * np.abs(a).max())
+
+
+def test_reorder_keeps_every_particle(arch):
+    """Reordering the arrays into bin order permutes them, and only that: read back in
+    seeding order (ident) every field is unchanged, and the bins still hold everyone."""
+    m = Model(small_case())
+    p = m.particles
+    rng = np.random.default_rng(3)
+    p.put(x=rng.uniform(0, 8000.0, p.n), y=rng.uniform(0, 6000.0, p.n),
+          ice_thickness=rng.uniform(0.1, 1.0, p.n))
+    sph.bin_particles(m.grid, p)
+    before = p.to_numpy()
+    m.reorder()
+    after = p.to_numpy()
+    for k in before:
+        np.testing.assert_array_equal(after[k], before[k])
+    assert not np.array_equal(p.ident.to_numpy(), np.arange(p.n))   # it did move them
+    x = p.x.to_numpy()
+    cells = (np.floor(x / p.bin_dx) * p.nby + np.floor(p.y.to_numpy() / p.bin_dy)).astype(int)
+    assert np.all(np.diff(cells) >= 0)                              # now in bin order
 
 
 def test_thickness_concentration_and_ridging_cap(arch, fp_tol):

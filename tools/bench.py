@@ -203,6 +203,34 @@ def peers(m: Model, repeat: int = 3) -> dict:
     return out
 
 
+def compare_p2g(args) -> dict:
+    """The P2G strategies side by side in one process, on the same particles (those of
+    the serial model after ``--warm`` steps), timed in turn (median of ``--steps``
+    rounds), and how far their grids differ from the serial one's."""
+    backend.init(args.arch, args.fp, threads=args.threads)
+    modes = ("serial", "tiles", "atomic")
+    models = {}
+    for mode in modes:
+        models[mode] = m = Model(basin(args.particles, args.per_cell, mode))
+        for _ in range(args.warm):
+            m.step()
+    src = models["serial"].particles                 # the same particles for every mode
+    for mode in modes[1:]:
+        dst = models[mode].particles
+        for name in ("x", "y", "mass", "density", "ice_thickness", "concentration"):
+            getattr(dst, name).copy_from(getattr(src, name))
+        sph.bin_particles(models[mode].grid, dst)
+    times = {mode: [] for mode in modes}
+    for _ in range(args.steps):
+        for mode, m in models.items():
+            times[mode].append(_timed(lambda: _p2g(m.grid, m.particles, m.law, m.phys)))
+    ref = models["serial"].grid.mass.to_numpy()
+    return {"particles": models["serial"].particles.n, "threads": args.threads or os.cpu_count(),
+            "p2g_seconds": {k: statistics.median(v) for k, v in times.items()},
+            "max_rel_diff_vs_serial": {k: float(np.max(np.abs(m.grid.mass.to_numpy() - ref))
+                                                / np.max(ref)) for k, m in models.items()}}
+
+
 def table(args) -> None:
     gpu = args.arch != "cpu"
     sizes = [float(s) for s in args.sizes.split(",")] if args.sizes else TABLE_N["gpu" if gpu else "cpu"]
@@ -242,12 +270,17 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=5, help="timed steps (2 half-steps each)")
     ap.add_argument("--warm", type=int, default=3, help="untimed steps first")
     ap.add_argument("--per-cell", type=int, default=2, help="n for n x n particles per cell")
-    ap.add_argument("--p2g", default="auto", choices=("auto", "atomic", "serial", "stripes"))
+    ap.add_argument("--p2g", default="auto", choices=("auto", "atomic", "serial", "tiles"))
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--table", action="store_true", help="sweep N (--sizes) and print a table")
     ap.add_argument("--sizes", help="comma-separated N for --table")
     ap.add_argument("--peers", action="store_true", help="also run the NumPy/Numba baselines")
+    ap.add_argument("--compare-p2g", action="store_true",
+                    help="time the P2G strategies side by side instead")
     args = ap.parse_args()
+    if args.compare_p2g:
+        print(json.dumps(compare_p2g(args)))
+        return
     if args.table:
         table(args)
         return

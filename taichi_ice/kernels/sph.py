@@ -21,13 +21,14 @@ CUTOFF = 3.0   # the SPH sum is truncated at 3 l: exp(-9) = 1.2e-4 of the peak
 def bin_index(p: ti.template(), x, y):
     i = ti.min(ti.max(int(x / p.bin_dx), 0), p.nbx - 1)
     j = ti.min(ti.max(int(y / p.bin_dy), 0), p.nby - 1)
-    return j * p.nbx + i
+    return i * p.nby + j          # column-major, like the grid's [i, j] fields
 
 
 @ti.func
 def bin_stage(g: ti.template(), p: ti.template()):
     """Counting sort of the particles by bin: ``order[cell_start[c]:cell_start[c+1]]``
-    are the particles in bin c (c = j * nbx + i).
+    are the particles in bin c (c = i * nby + j: bin columns are contiguous, as the
+    grid's [i, j] fields are).
 
     Histogram (atomic counts), exclusive prefix sum in two levels (each chunk of
     ~sqrt(nbins) bins scanned by one thread, then the chunk totals by one thread, then
@@ -104,17 +105,17 @@ def disc_sum(p: ti.template(), xq, yq, rc, inv_l2):
     """sum_j m_j exp(-|r_q - r_j|^2 / l^2) over the particles within rc of (xq, yq)."""
     rc2 = rc * rc
     s = 0.0
-    j0 = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
-    j1 = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
-    for j in range(j0, j1 + 1):
-        # only the part of bin row j within rc (a disc, not a square)
-        gap = ti.max(0.0, ti.max(j * p.bin_dy - yq, yq - (j + 1) * p.bin_dy))
+    i0 = ti.max(int(ti.floor((xq - rc) / p.bin_dx)), 0)
+    i1 = ti.min(int(ti.floor((xq + rc) / p.bin_dx)), p.nbx - 1)
+    for i in range(i0, i1 + 1):
+        # only the part of bin column i within rc (a disc, not a square)
+        gap = ti.max(0.0, ti.max(i * p.bin_dx - xq, xq - (i + 1) * p.bin_dx))
         half = ti.sqrt(ti.max(rc2 - gap * gap, 0.0))
-        i0 = ti.max(int(ti.floor((xq - half) / p.bin_dx)), 0)
-        i1 = ti.min(int(ti.floor((xq + half) / p.bin_dx)), p.nbx - 1)
-        if i1 >= i0:
-            # bins i0..i1 of row j are consecutive in the list: one run of particles
-            for q in range(p.cell_start[j * p.nbx + i0], p.cell_start[j * p.nbx + i1 + 1]):
+        j0 = ti.max(int(ti.floor((yq - half) / p.bin_dy)), 0)
+        j1 = ti.min(int(ti.floor((yq + half) / p.bin_dy)), p.nby - 1)
+        if j1 >= j0:
+            # bins j0..j1 of column i are consecutive in the list: one run of particles
+            for q in range(p.cell_start[i * p.nby + j0], p.cell_start[i * p.nby + j1 + 1]):
                 r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
                 if r2 < rc2:
                     s += p.sorted_mass[q] * exp_neg(r2 * inv_l2)

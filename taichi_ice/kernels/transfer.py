@@ -94,12 +94,13 @@ def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, inv_area
 #   "atomic"  one thread per particle, atomic adds: the GPU default.  On the CPU Taichi's
 #             float atomics are compare-and-swap loops.
 #   "serial"  one thread, plain adds.
-#   "stripes" coloured: the bin rows are cut into stripes at least 2 ry + 1 cells high, so
-#             that two stripes of the same colour (even / odd) never touch the same cell;
-#             the stripes of one colour run in parallel, each walking its particles in bin
-#             order with plain adds.  Needs the bin lists of the particles' current
+#   "tiles"   coloured: the bins are cut into tiles of (2 rx + 1) x (2 ry + 1) cells, so
+#             that two tiles of the same colour (x and y parity) never touch the same
+#             cell; the tiles of one colour run in parallel, each walking its particles in
+#             bin order with plain adds.  (1-D stripes give too few parallel iterations:
+#             Taichi's CPU backend then runs them on one thread.)  Needs the bin lists of the particles' current
 #             positions (the end of every half-step leaves them so).
-P2G_MODES = ("atomic", "serial", "stripes")
+P2G_MODES = ("atomic", "serial", "tiles")
 
 
 @ti.func
@@ -112,15 +113,28 @@ def _scatter_all(g: ti.template(), p: ti.template(), law: ti.template(), inv_are
         for k in range(p.n):
             _scatter(g, p, law, k, inv_area, False)
     else:
-        rows = ti.static((2 * g.ry + 1) * (p.nby // g.ny))     # bin rows per stripe
-        nstripes = ti.static((p.nby + rows - 1) // rows)
-        for colour in ti.static(range(2)):
-            for t in range((nstripes - colour + 1) // 2):
-                s = 2 * t + colour
-                q0 = p.cell_start[s * rows * p.nbx]
-                q1 = p.cell_start[ti.min((s + 1) * rows, p.nby) * p.nbx]
-                for q in range(q0, q1):
-                    _scatter(g, p, law, p.order[q], inv_area, False)
+        for colour in ti.static(range(4)):      # the four tile colours, one after another
+            _scatter_tiles(g, p, law, inv_area, colour % 2, colour // 2)
+
+
+def _tile_bins(g, p) -> tuple[int, int]:
+    """Bins per tile in x and y: (2 rx + 1) x (2 ry + 1) grid cells."""
+    return (2 * g.rx + 1) * (p.nbx // g.nx), (2 * g.ry + 1) * (p.nby // g.ny)
+
+
+@ti.func
+def _scatter_tiles(g: ti.template(), p: ti.template(), law: ti.template(), inv_area,
+                   px: ti.template(), py: ti.template()):
+    """Scatter the tiles (tx, ty) with tx % 2 == px and ty % 2 == py, in parallel: their
+    stencils never overlap.  A tile's particles are one run of bins per bin column."""
+    cx, cy = ti.static(_tile_bins(g, p))
+    ntx, nty = ti.static((p.nbx + cx - 1) // cx, (p.nby + cy - 1) // cy)
+    for t2x, t2y in ti.ndrange((ntx - px + 1) // 2, (nty - py + 1) // 2):
+        tx, ty = 2 * t2x + px, 2 * t2y + py
+        j0, j1 = ty * cy, ti.min((ty + 1) * cy, p.nby)
+        for ci in range(tx * cx, ti.min((tx + 1) * cx, p.nbx)):
+            for q in range(p.cell_start[ci * p.nby + j0], p.cell_start[ci * p.nby + j1]):
+                _scatter(g, p, law, p.order[q], inv_area, False)
 
 
 @ti.func
@@ -234,7 +248,7 @@ def drift_stage(g: ti.template(), p: ti.template(), dt):
 
 @ti.kernel
 def p2g(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
-    if ti.static(g.p2g_mode == "stripes"):
+    if ti.static(g.p2g_mode == "tiles"):
         sph.bin_stage(g, p)                 # stand-alone use: positions may be new
     p2g_stage(g, p, law, phys)
 
