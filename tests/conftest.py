@@ -1,7 +1,7 @@
 """Test fixtures: the Taichi backend is a session parameter.
 
-Kernel tests take the ``arch`` fixture and run once per backend in ``TAICHI_ICE_TEST_ARCHS``
-(default ``cpu,vulkan``); pytest groups them by backend, re-initialising Taichi between
+Kernel tests take the ``arch`` fixture and run once per backend in ``--arch`` or
+``TAICHI_ICE_TEST_ARCHS`` (default ``cpu,vulkan``); pytest groups them by backend, re-initialising Taichi between
 groups.  Where no Vulkan driver exists the vulkan group is skipped with the reason --
 except under CI (``CI`` set), where a missing driver is a failure.
 Tests that only need some backend take ``cpu_arch``.
@@ -36,7 +36,20 @@ def _start(arch: str) -> str:
     return arch
 
 
-@pytest.fixture(scope="session", params=ARCHS)
+def pytest_addoption(parser):
+    parser.addoption("--arch", default=None,
+                     help="comma-separated backends for the kernel tests (default: "
+                          "$TAICHI_ICE_TEST_ARCHS or cpu,vulkan), e.g. --arch cuda")
+
+
+def pytest_generate_tests(metafunc):
+    if "arch" in metafunc.fixturenames:
+        opt = metafunc.config.getoption("--arch")
+        archs = [a for a in opt.split(",") if a] if opt else ARCHS
+        metafunc.parametrize("arch", archs, indirect=True, scope="session")
+
+
+@pytest.fixture(scope="session")
 def arch(request):
     return _start(request.param)
 

@@ -79,6 +79,23 @@ def test_pictures_of_the_run(day_run):
     assert (out / "thickness_0002.png").is_file()
 
 
+def test_arctic_steps_on_every_backend(arch, fp_tol):
+    """The land-aware kernels and the wind kernel on each backend: a coarse Arctic, a few
+    steps; particles stay off land, masses stay put, the grid holds the ice."""
+    from taichi_ice.model import Model
+    cfg = load_case(CASE, ["grid.dx=50000", "particles.per_cell=2", "time.dt=3600"])
+    m = Model(cfg)
+    mass0 = m.particle_mass()
+    for _ in range(4):
+        m.step()
+    p = m.particles.to_numpy(("x", "y", "u", "v"))
+    i = (p["x"] // cfg["grid"]["dx"]).astype(int)
+    j = (p["y"] // cfg["grid"]["dy"]).astype(int)
+    assert m.land_mask[i, j].sum() == 0
+    assert np.isfinite(p["u"]).all() and np.abs(p["u"]).max() > 0.01
+    assert abs(m.grid_mass() - mass0) <= max(1e-6, 50 * fp_tol) * mass0
+
+
 def test_a_2500_m_grid_with_5x5_per_cell_gives_about_1e8_particles():
     """The resolution Arctic users run on a GPU: ~6e7 particles (the ~1.4e7 km2 of
     March ice in the square at 6.25 km2 per cell and 25 particles per cell)."""

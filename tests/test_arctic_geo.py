@@ -122,7 +122,7 @@ def test_inflow_turns_toward_low_pressure():
     assert u > 0 and v < 0
 
 
-def test_taichi_fill_matches_numpy(cpu_arch):
+def test_taichi_fill_matches_numpy(arch, fp_tol):
     from taichi_ice.grid import Grid
     nx, ny, dx, dy, x_min, y_min = 24, 20, 150e3, 160e3, -2.5e6, -2.0e6
     g, w, t = Grid(nx, ny, dx, dy), arctic.ArcticWind(), 1.5e5
@@ -134,5 +134,6 @@ def test_taichi_fill_matches_numpy(cpu_arch):
     u, v = w.numpy_wind(xu, yu, t)[0], w.numpy_wind(xv, yv, t)[1]
     scale = max(np.abs(u).max(), np.abs(v).max())
     assert scale > 5.0
-    assert np.abs(g.wind_u.to_numpy() - u).max() <= 1e-6 * scale
-    assert np.abs(g.wind_v.to_numpy() - v).max() <= 1e-6 * scale
+    tol = max(1e-6, 5 * fp_tol) * scale        # f32 on GPU backends
+    assert np.abs(g.wind_u.to_numpy() - u).max() <= tol
+    assert np.abs(g.wind_v.to_numpy() - v).max() <= tol

@@ -141,6 +141,7 @@ def test_sparse_particles_leave_no_holes(arch, spacing):
 
 
 def test_render_command_writes_particle_pictures(tmp_path, cpu_arch, capsys, monkeypatch):
+    pytest.importorskip("netCDF4")      # (tools/gpu_check.sh runs this file without it)
     from taichi_ice.cli import main
     monkeypatch.chdir(ROOT)
     out = tmp_path / "run"
