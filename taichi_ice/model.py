@@ -130,8 +130,6 @@ class Model:
         g.kernel_width = 0.5 * (dx + dy)                          # l of Eq. 14-15
         g.rx = max(1, math.ceil(2.0 * g.kernel_width / dx))       # stencil half-widths
         g.ry = max(1, math.ceil(2.0 * g.kernel_width / dy))
-        mode = cfg["solver"]["p2g"]
-        g.p2g_mode = mode if mode != "auto" else ("atomic" if g.gpu else "tiles")
         self.phys = Physics(cfg)
         self.law = rheology.make_strength(self.phys)
         self.dt = cfg["time"]["dt"]
@@ -153,6 +151,7 @@ class Model:
         del ci, cj
         split = 2                                                 # SPH bins per cell
         self.particles = p = Particles(len(x), (split * nx, split * ny), (dx / split, dy / split))
+        g.p2g_mode = transfer.p2g_mode(cfg["solver"]["p2g"], g.gpu, p.n)
         rho = self.phys.rho_ice
         sx, sy = dx / npc, dy / npc
         dens = rho * h0 * n0

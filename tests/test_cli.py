@@ -142,24 +142,29 @@ def test_run_writes_outputs(tmp_path):
     assert r2.returncode == 0, r2.stderr
 
 
-def test_vulkan_matches_cpu(tmp_path):
-    """The ridging case for 15 min on vulkan (f32) and on cpu (f64): the same fields to
-    f32 accuracy -- measured ~6e-5 of the maxima after 30 min, bounded here at 1e-3."""
+def test_vulkan_and_f32_match_cpu_f64(tmp_path):
+    """The ridging case for 15 min on vulkan (f32), on cpu in f32 and on cpu in f64: the
+    same fields to f32 accuracy -- measured ~6e-5 of the maxima after 30 min, bounded
+    here at 1e-3."""
     import numpy as np
     import xarray as xr
     from conftest import _start
     _start("vulkan")        # skips (or fails under CI) without a Vulkan driver
     runs = {}
-    for arch in ("cpu", "vulkan"):
-        r = cli("run", str(CASE), "--arch", arch, "--set", "time.duration=900",
+    for arch, fp in (("cpu", "f64"), ("cpu", "f32"), ("vulkan", "f32")):
+        name = f"{arch}-{fp}"
+        r = cli("run", str(CASE), "--arch", arch, "--fp", fp, "--set", "time.duration=900",
                 "--set", "output.interval=450", "--set", "output.pictures=false",
-                "--out", str(tmp_path / arch), cwd=tmp_path)
+                "--out", str(tmp_path / name), cwd=tmp_path)
         assert r.returncode == 0, r.stderr
-        runs[arch] = xr.open_dataset(tmp_path / arch / "fields.nc")
-    a, b = runs["cpu"], runs["vulkan"]
+        runs[name] = xr.open_dataset(tmp_path / name / "fields.nc")
+        summary = json.loads((tmp_path / name / "summary.json").read_text())
+        assert (summary["arch"], summary["fp"]) == (arch, fp)
+    a = runs["cpu-f64"]
     speed = float(np.hypot(a["u"], a["v"]).max())
-    for name, scale in (("thickness", float(a["thickness"].max())),
-                        ("concentration", 1.0), ("u", speed), ("v", speed)):
-        diff = float(np.abs(a[name] - b[name]).max())
-        assert diff <= 1e-3 * scale, (name, diff, scale)
-    assert json.loads((tmp_path / "vulkan" / "summary.json").read_text())["arch"] == "vulkan"
+    for other in ("cpu-f32", "vulkan-f32"):
+        b = runs[other]
+        for name, scale in (("thickness", float(a["thickness"].max())),
+                            ("concentration", 1.0), ("u", speed), ("v", speed)):
+            diff = float(np.abs(a[name] - b[name]).max())
+            assert diff <= 1e-3 * scale, (other, name, diff, scale)

@@ -101,6 +101,18 @@ def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, inv_area
 #             Taichi's CPU backend then runs them on one thread.)  Needs the bin lists of the particles' current
 #             positions (the end of every half-step leaves them so).
 P2G_MODES = ("atomic", "serial", "tiles")
+TILES_MIN = 100_000     # below this many particles "auto" picks serial on the CPU
+
+
+def p2g_mode(mode: str, gpu: bool, n: int) -> str:
+    """The strategy for ``solver.p2g = mode``: "auto" is atomic on GPUs and tiles on the
+    CPU, except for small particle counts, where the serial scatter is as fast and LLVM
+    compiles one copy of the scatter instead of four (one per tile colour)."""
+    if mode != "auto":
+        return mode
+    if gpu:
+        return "atomic"
+    return "tiles" if n >= TILES_MIN else "serial"
 
 
 @ti.func
