@@ -66,7 +66,10 @@ def _cmd_run(args) -> int:
         backend.init(args.arch, args.fp, threads=args.threads)
     except BackendError as exc:
         return _fail(str(exc))
-    sim = Simulation(cfg, out)
+    try:
+        sim = Simulation(cfg, out)
+    except ConfigError as exc:          # found while building the model (e.g. no ice)
+        return _fail(f"{args.case}: {exc}")
     try:
         sim.run()
     except SimulationError as exc:

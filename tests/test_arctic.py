@@ -103,3 +103,17 @@ def test_a_2500_m_grid_with_5x5_per_cell_gives_about_1e8_particles():
     assert cfg["grid"]["dy"] == 2500.0
     n = arctic.particle_count(cfg)
     assert 4e7 < n < 2e8, n
+
+
+def test_a_domain_without_ice_is_a_one_line_error(tmp_path, capsys, cpu_arch):
+    """A 200 km square inside Greenland: every cell is land; exit 2, one line, nothing
+    written."""
+    from taichi_ice.cli import main
+    X, Y = arctic.project(-40.0, 72.0)
+    out = tmp_path / "run"
+    code = main(["run", str(CASE), "--out", str(out), "--set", "domain.length_x=200000",
+                 "--set", "domain.length_y=200000", "--set", "grid.dx=20000",
+                 "--set", f"arctic.x_min={X - 1e5:.0f}", "--set", f"arctic.y_min={Y - 1e5:.0f}"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "no ice" in err, err
+    assert not out.exists()

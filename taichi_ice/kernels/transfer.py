@@ -94,12 +94,12 @@ def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, inv_area
 #   "atomic"  one thread per particle, atomic adds: the GPU default.  On the CPU Taichi's
 #             float atomics are compare-and-swap loops.
 #   "serial"  one thread, plain adds.
-#   "tiles"   coloured: the bins are cut into tiles of (2 rx + 1) x (2 ry + 1) cells, so
+#   "tiles"   coloured: the bins are cut into tiles of (2 rx + 2) x (2 ry + 2) cells, so
 #             that two tiles of the same colour (x and y parity) never touch the same
 #             cell; the tiles of one colour run in parallel, each walking its particles in
 #             bin order with plain adds.  (1-D stripes give too few parallel iterations:
-#             Taichi's CPU backend then runs them on one thread.)  Needs the bin lists of the particles' current
-#             positions (the end of every half-step leaves them so).
+#             Taichi's CPU backend then runs them on one thread.)  Needs the bin
+#             lists of the particles' current positions (every half-step ends with them).
 P2G_MODES = ("atomic", "serial", "tiles")
 TILES_MIN = 100_000     # below this many particles "auto" picks serial on the CPU
 
@@ -130,8 +130,11 @@ def _scatter_all(g: ti.template(), p: ti.template(), law: ti.template(), inv_are
 
 
 def _tile_bins(g, p) -> tuple[int, int]:
-    """Bins per tile in x and y: (2 rx + 1) x (2 ry + 1) grid cells."""
-    return (2 * g.rx + 1) * (p.nbx // g.nx), (2 * g.ry + 1) * (p.nby // g.ny)
+    """Bins per tile in x and y: (2 rx + 2) x (2 ry + 2) grid cells.  A particle of tile t
+    writes at most r cells beyond it, and one more if its bin (x / (dx/2)) and its cell
+    (x / dx) round differently at a cell face; 2 r + 2 keeps the tiles t and t + 2 apart
+    even then."""
+    return (2 * g.rx + 2) * (p.nbx // g.nx), (2 * g.ry + 2) * (p.nby // g.ny)
 
 
 @ti.func
