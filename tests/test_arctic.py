@@ -71,12 +71,30 @@ def test_no_particle_on_land_and_mass_conserved(day_run):
     assert abs(s["grid_mass_final"] - s["mass_final"]) <= 1e-6 * s["mass_final"]
 
 
-def test_pictures_of_the_run(day_run):
+def test_pictures_of_the_run(day_run, capsys):
+    """The run's pictures, and ``taichi-ice render`` redrawing them from the files: the
+    particle image shows land, ice and open water where the geography puts them (the
+    particles' projected positions are placed back into the domain)."""
     _, _, out = day_run
     import matplotlib.image as mpimg
-    img = mpimg.imread(out / "particles_thickness.png")
+    from taichi_ice.cli import main
+    from taichi_ice.splat import LAND, WATER
+    (out / "particles_thickness.png").unlink()
+    assert main(["render", str(out)]) == 0
+    assert "particles_thickness.png" in capsys.readouterr().out
+    img = mpimg.imread(out / "particles_thickness.png")[..., :3]
     assert img.shape[:2] == (1000, 1000)
     assert (out / "thickness_0002.png").is_file()
+
+    def pixel(lon, lat):                     # row 0 is the north edge
+        X, Y = arctic.project(lon, lat)
+        col = int((X + 3.2e6) / 6.4e6 * 1000)
+        row = int((3.2e6 - Y) / 6.4e6 * 1000)
+        return img[row, col]
+    assert np.allclose(pixel(-40.0, 72.0), LAND, atol=0.02)           # Greenland
+    assert np.allclose(pixel(5.0, 68.0), WATER, atol=0.02)            # Norwegian Sea
+    ice = pixel(0.0, 88.0)                                             # the pole's pack
+    assert not np.allclose(ice, LAND, atol=0.05) and not np.allclose(ice, WATER, atol=0.05)
 
 
 def test_arctic_steps_on_every_backend(arch, fp_tol):

@@ -124,6 +124,7 @@ def test_run_writes_outputs(tmp_path):
         assert ds["concentration"].attrs["standard_name"] == "sea_ice_area_fraction"
         assert ds.sizes["x"] == 50 and ds.sizes["y"] == 50
         assert float(ds["x"][0]) == 200.0
+        assert ds["land_mask"].dims == ("y", "x") and int(ds["land_mask"].max()) == 0
     with xr.open_dataset(out / "particles.nc") as ps:
         assert ps.sizes["particle"] == 10000
         for name in ("x", "y", "u", "v", "mass", "ice_thickness", "concentration",
@@ -143,15 +144,16 @@ def test_run_writes_outputs(tmp_path):
 
 
 def test_vulkan_and_f32_match_cpu_f64(tmp_path):
-    """The ridging case for 15 min on vulkan (f32), on cpu in f32 and on cpu in f64: the
-    same fields to f32 accuracy -- measured ~6e-5 of the maxima after 30 min, bounded
-    here at 1e-3."""
+    """The ridging case for 15 min on vulkan (f32 and f64), on cpu in f32 and on cpu in
+    f64: the same fields to f32 accuracy -- measured ~6e-5 of the maxima after 30 min,
+    bounded here at 1e-3 -- and, in f64, vulkan and cpu to round-off (measured 1e-15 of
+    the maxima; bounded at 1e-9)."""
     import numpy as np
     import xarray as xr
     from conftest import _start
     _start("vulkan")        # skips (or fails under CI) without a Vulkan driver
     runs = {}
-    for arch, fp in (("cpu", "f64"), ("cpu", "f32"), ("vulkan", "f32")):
+    for arch, fp in (("cpu", "f64"), ("cpu", "f32"), ("vulkan", "f32"), ("vulkan", "f64")):
         name = f"{arch}-{fp}"
         r = cli("run", str(CASE), "--arch", arch, "--fp", fp, "--set", "time.duration=900",
                 "--set", "output.interval=450", "--set", "output.pictures=false",
@@ -162,9 +164,9 @@ def test_vulkan_and_f32_match_cpu_f64(tmp_path):
         assert (summary["arch"], summary["fp"]) == (arch, fp)
     a = runs["cpu-f64"]
     speed = float(np.hypot(a["u"], a["v"]).max())
-    for other in ("cpu-f32", "vulkan-f32"):
+    for other, tol in (("cpu-f32", 1e-3), ("vulkan-f32", 1e-3), ("vulkan-f64", 1e-9)):
         b = runs[other]
         for name, scale in (("thickness", float(a["thickness"].max())),
                             ("concentration", 1.0), ("u", speed), ("v", speed)):
             diff = float(np.abs(a[name] - b[name]).max())
-            assert diff <= 1e-3 * scale, (other, name, diff, scale)
+            assert diff <= tol * scale, (other, name, diff, scale)
