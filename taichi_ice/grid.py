@@ -58,9 +58,10 @@ class Grid:
         self.wind_v = ti.field(float, vfaces)
         self.current_u = ti.field(float, ufaces)
         self.current_v = ti.field(float, vfaces)
-        # scratch of the batched line solver: x-lines (one per row), y-lines (one per column)
+        # scratch of the batched line solver: x-lines indexed [face i, row j] (rows
+        # contiguous, solved a block of rows at a time), y-lines [column i, face j]
         self.xa, self.xb, self.xc, self.xd, self.xcp, self.xdp = (
-            ti.field(float, (ny, nx + 1)) for _ in range(6))
+            ti.field(float, (nx + 1, ny)) for _ in range(6))
         self.ya, self.yb, self.yc, self.yd, self.ycp, self.ydp = (
             ti.field(float, (nx, ny + 1)) for _ in range(6))
         self.set_mask(np.ones((nx, ny), dtype=np.int32))

@@ -15,7 +15,7 @@ driver repeats the sweep, re-evaluating viscosities and drags, to converge the c
 """
 import taichi as ti
 
-from .tridiag import thomas
+from .tridiag import thomas, thomas_block
 
 
 @ti.func
@@ -44,66 +44,87 @@ def _ubar(g: ti.template(), field: ti.template(), i, j):
     return s / ti.max(n, 1)
 
 
+BLOCK = 8   # x-lines assembled together: the [i, j] fields are j-contiguous
+
+
+@ti.func
+def _u_row(g: ti.template(), phys: ti.template(), dt, i, j):
+    """Coefficients (a, b, c, d) of U-face (i, j) in its x-line's tridiagonal system."""
+    a, b, c, d = 0.0, 1.0, 0.0, 0.0
+    if g.umask[i, j] == 1:
+        mu = 0.5 * (g.mass[i - 1, j] + g.mass[i, j])
+        zp_w = g.zeta[i - 1, j] + g.eta[i - 1, j]
+        zp_e = g.zeta[i, j] + g.eta[i, j]
+        zm_w = g.zeta[i - 1, j] - g.eta[i - 1, j]
+        zm_e = g.zeta[i, j] - g.eta[i, j]
+        en = g.eta_corner[i, j + 1]
+        es = g.eta_corner[i, j]
+        vb = _vbar(g, g.v, i, j)
+        # drags linearised about the current iterate
+        wu, wv = g.wind_u[i, j], _vbar(g, g.wind_v, i, j)
+        cu, cv = g.current_u[i, j], _vbar(g, g.current_v, i, j)
+        ui = g.u[i, j]
+        ca = phys.rho_air * phys.drag_air * ti.sqrt((wu - ui) ** 2 + (wv - vb) ** 2)
+        cw = phys.rho_water * phys.drag_water * ti.sqrt((cu - ui) ** 2 + (cv - vb) ** 2)
+        a = -dt * zp_w / g.dx ** 2
+        c = -dt * zp_e / g.dx ** 2
+        b = mu + dt * ((zp_w + zp_e) / g.dx ** 2 + (en + es) / g.dy ** 2 + ca + cw)
+        un = g.u[i, ti.min(j + 1, g.ny - 1)]   # en, es vanish on the walls
+        us = g.u[i, ti.max(j - 1, 0)]
+        vx_n = (g.v[i, j + 1] - g.v[i - 1, j + 1]) / g.dx
+        vx_s = (g.v[i, j] - g.v[i - 1, j]) / g.dx
+        force = ((zm_e * (g.v[i, j + 1] - g.v[i, j])
+                  - zm_w * (g.v[i - 1, j + 1] - g.v[i - 1, j])) / (g.dx * g.dy)
+                 - (g.pressure[i, j] - g.pressure[i - 1, j]) / (2.0 * g.dx)
+                 + (en * un + es * us) / g.dy ** 2
+                 + (en * vx_n - es * vx_s) / g.dy
+                 + ca * wu + cw * cu
+                 + mu * phys.coriolis * vb
+                 - mu * phys.gravity * (g.ssh[i, j] - g.ssh[i - 1, j]) / g.dx)
+        if ti.static(phys.advection):
+            uo = g.u_old[i, j]
+            dudx = (g.u_old[i + 1, j] - uo) / g.dx
+            if uo > 0.0:
+                dudx = (uo - g.u_old[i - 1, j]) / g.dx
+            vo = _vbar(g, g.v_old, i, j)
+            dudy = 0.0
+            if vo > 0.0 and j > 0:
+                dudy = (uo - g.u_old[i, j - 1]) / g.dy
+            elif vo < 0.0 and j + 1 < g.ny:
+                dudy = (g.u_old[i, j + 1] - uo) / g.dy
+            force -= mu * (uo * dudx + vo * dudy)
+        d = mu * g.u_old[i, j] + dt * force
+        b = ti.max(b, 1e-30)   # no ice, no wind, no current: U = 0
+    return a, b, c, d
+
+
 @ti.func
 def u_lines(g: ti.template(), phys: ti.template(), dt, parity):
-    """Implicit U along the x-lines (rows) of one colour: rows j = parity, parity+2, ..."""
+    """Implicit U along the x-lines (rows) of one colour: rows j = parity, parity+2, ...
+
+    The fields are [i, j] with j contiguous, so walking one x-line strides through
+    memory; lines are taken BLOCK at a time, assembled face by face across the block."""
     nf = g.nx + 1
+    nlines = (g.ny + 1 - parity) // 2
     ti.loop_config(serialize=g.serial)
-    for jj in range((g.ny + 1 - parity) // 2):
-        j = 2 * jj + parity
+    for blk in range((nlines + BLOCK - 1) // BLOCK):
+        j0 = 2 * blk * BLOCK + parity
+        valid = ti.min(BLOCK, nlines - blk * BLOCK)
         for i in range(nf):
-            a, b, c, d = 0.0, 1.0, 0.0, 0.0
-            if g.umask[i, j] == 1:
-                mu = 0.5 * (g.mass[i - 1, j] + g.mass[i, j])
-                zp_w = g.zeta[i - 1, j] + g.eta[i - 1, j]
-                zp_e = g.zeta[i, j] + g.eta[i, j]
-                zm_w = g.zeta[i - 1, j] - g.eta[i - 1, j]
-                zm_e = g.zeta[i, j] - g.eta[i, j]
-                en = g.eta_corner[i, j + 1]
-                es = g.eta_corner[i, j]
-                vb = _vbar(g, g.v, i, j)
-                # drags linearised about the current iterate
-                wu, wv = g.wind_u[i, j], _vbar(g, g.wind_v, i, j)
-                cu, cv = g.current_u[i, j], _vbar(g, g.current_v, i, j)
-                ui = g.u[i, j]
-                ca = phys.rho_air * phys.drag_air * ti.sqrt((wu - ui) ** 2 + (wv - vb) ** 2)
-                cw = phys.rho_water * phys.drag_water * ti.sqrt((cu - ui) ** 2 + (cv - vb) ** 2)
-                a = -dt * zp_w / g.dx ** 2
-                c = -dt * zp_e / g.dx ** 2
-                b = mu + dt * ((zp_w + zp_e) / g.dx ** 2 + (en + es) / g.dy ** 2 + ca + cw)
-                un = g.u[i, ti.min(j + 1, g.ny - 1)]   # en, es vanish on the walls
-                us = g.u[i, ti.max(j - 1, 0)]
-                vx_n = (g.v[i, j + 1] - g.v[i - 1, j + 1]) / g.dx
-                vx_s = (g.v[i, j] - g.v[i - 1, j]) / g.dx
-                force = ((zm_e * (g.v[i, j + 1] - g.v[i, j])
-                          - zm_w * (g.v[i - 1, j + 1] - g.v[i - 1, j])) / (g.dx * g.dy)
-                         - (g.pressure[i, j] - g.pressure[i - 1, j]) / (2.0 * g.dx)
-                         + (en * un + es * us) / g.dy ** 2
-                         + (en * vx_n - es * vx_s) / g.dy
-                         + ca * wu + cw * cu
-                         + mu * phys.coriolis * vb
-                         - mu * phys.gravity * (g.ssh[i, j] - g.ssh[i - 1, j]) / g.dx)
-                if ti.static(phys.advection):
-                    uo = g.u_old[i, j]
-                    dudx = (g.u_old[i + 1, j] - uo) / g.dx
-                    if uo > 0.0:
-                        dudx = (uo - g.u_old[i - 1, j]) / g.dx
-                    vo = _vbar(g, g.v_old, i, j)
-                    dudy = 0.0
-                    if vo > 0.0 and j > 0:
-                        dudy = (uo - g.u_old[i, j - 1]) / g.dy
-                    elif vo < 0.0 and j + 1 < g.ny:
-                        dudy = (g.u_old[i, j + 1] - uo) / g.dy
-                    force -= mu * (uo * dudx + vo * dudy)
-                d = mu * g.u_old[i, j] + dt * force
-                b = ti.max(b, 1e-30)   # no ice, no wind, no current: U = 0
-            g.xa[j, i] = a
-            g.xb[j, i] = b
-            g.xc[j, i] = c
-            g.xd[j, i] = d
-        thomas(g.xa, g.xb, g.xc, g.xd, g.xcp, g.xdp, j, nf)
+            for q in range(BLOCK):
+                if q < valid:
+                    j = j0 + 2 * q
+                    a, b, c, d = _u_row(g, phys, dt, i, j)
+                    g.xa[i, j] = a
+                    g.xb[i, j] = b
+                    g.xc[i, j] = c
+                    g.xd[i, j] = d
+        thomas_block(g.xa, g.xb, g.xc, g.xd, g.xcp, g.xdp, j0, 2, BLOCK, valid, nf)
         for i in range(nf):
-            g.u[i, j] = g.xdp[j, i]
+            for q in range(BLOCK):
+                if q < valid:
+                    j = j0 + 2 * q
+                    g.u[i, j] = g.xdp[i, j]
 
 
 @ti.func
