@@ -341,7 +341,7 @@ def test_thickness_concentration_and_ridging_cap(arch, fp_tol):
 
 # -- batched line solver ------------------------------------------------------------------------
 def test_line_solver_matches_scipy(arch, fp_tol):
-    from scipy.linalg import solve_banded
+    solve_banded = pytest.importorskip("scipy.linalg").solve_banded
     rng = np.random.default_rng(11)
     lines, n = 7, 33
     a = rng.uniform(-1, 0, (lines, n))
@@ -362,6 +362,28 @@ def test_line_solver_matches_scipy(arch, fp_tol):
         ab[2, :-1] = a[k, 1:]
         ref = solve_banded((1, 1), ab, d[k])
         np.testing.assert_allclose(got[k], ref, rtol=1e3 * fp_tol, atol=1e3 * fp_tol)
+
+    # the blocked solver of the x-line sweeps: [k, line] storage, lines 1, 3, 5 of a
+    # block of 4 (the fourth beyond the valid count, left alone), same answers
+    tfields = [ti.field(float, (n, lines)) for _ in range(6)]
+    for f, v in zip(tfields, (a, b, c, d)):
+        f.from_numpy(np.ascontiguousarray(v.T))
+    tfields[5].fill(-7.0)
+    _blocked(*tfields, 1, 2, 3, n)
+    got_t = tfields[5].to_numpy().T
+    for k in range(lines):
+        if k in (1, 3, 5):
+            np.testing.assert_allclose(got_t[k], got[k], rtol=1e-12, atol=1e-12)
+        else:
+            assert np.all(got_t[k] == -7.0)
+
+
+@ti.kernel
+def _blocked(a: ti.template(), b: ti.template(), c: ti.template(), d: ti.template(),
+             cp: ti.template(), dp: ti.template(), line0: ti.i32, stride: ti.i32,
+             valid: ti.i32, n: ti.i32):
+    for _ in range(1):
+        tridiag.thomas_block(a, b, c, d, cp, dp, line0, stride, 4, valid, n)
 
 
 # -- rheology (Eq. 2-5) ------------------------------------------------------------------------
