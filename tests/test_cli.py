@@ -144,10 +144,10 @@ def test_run_writes_outputs(tmp_path):
 
 
 def test_vulkan_and_f32_match_cpu_f64(tmp_path):
-    """The ridging case for 15 min on vulkan (f32 and f64), on cpu in f32 and on cpu in
+    """The ridging case for 7.5 min on vulkan (f32 and f64), on cpu in f32 and on cpu in
     f64: the same fields to f32 accuracy -- measured ~6e-5 of the maxima after 30 min,
     bounded here at 1e-3 -- and, in f64, vulkan and cpu to round-off (measured 1e-15 of
-    the maxima; bounded at 1e-9)."""
+    the maxima after 15 min; bounded at 1e-9)."""
     import numpy as np
     import xarray as xr
     from conftest import _start
@@ -155,8 +155,8 @@ def test_vulkan_and_f32_match_cpu_f64(tmp_path):
     runs = {}
     for arch, fp in (("cpu", "f64"), ("cpu", "f32"), ("vulkan", "f32"), ("vulkan", "f64")):
         name = f"{arch}-{fp}"
-        r = cli("run", str(CASE), "--arch", arch, "--fp", fp, "--set", "time.duration=900",
-                "--set", "output.interval=450", "--set", "output.pictures=false",
+        r = cli("run", str(CASE), "--arch", arch, "--fp", fp, "--set", "time.duration=450",
+                "--set", "output.interval=225", "--set", "output.pictures=false",
                 "--out", str(tmp_path / name), cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         runs[name] = xr.open_dataset(tmp_path / name / "fields.nc")

@@ -271,13 +271,13 @@ def test_cell_lists_hold_every_particle_once(arch):
         assert sorted(order[start[c]:start[c + 1]]) == sorted(np.flatnonzero(cell == c))
 
 
-@pytest.mark.parametrize("mode", ["serial", "tiles", "atomic"])
-def test_p2g_strategies_agree(arch, fp_tol, mode):
+def test_p2g_strategies_agree(arch, fp_tol):
     """The serial, coloured-tile and atomic scatters put the same numbers on the grid
-    (up to the order of the sums), for particles scattered anywhere, walls included."""
+    (up to the order of the sums), for particles scattered anywhere, walls included.
+    (Tiles are the CPU's strategy, checked there; GPU backends check atomics.)"""
     rng = np.random.default_rng(11)
     grids, draw = {}, None
-    for name in ("serial", mode):
+    for name in ("serial", "atomic") + (("tiles",) if arch == "cpu" else ()):
         m = Model(small_case(solver__p2g=name))
         p = m.particles
         if draw is None:
@@ -286,8 +286,9 @@ def test_p2g_strategies_agree(arch, fp_tol, mode):
         p.put(**draw)
         transfer.p2g(m.grid, p, m.law, m.phys)
         grids[name] = (m.grid.mass.to_numpy(), m.grid.strength_raw.to_numpy())
-    for a, b in zip(grids["serial"], grids[mode]):
-        np.testing.assert_allclose(b, a, rtol=50 * fp_tol, atol=50 * fp_tol * np.abs(a).max())
+    for name in grids:
+        for a, b in zip(grids["serial"], grids[name]):
+            np.testing.assert_allclose(b, a, rtol=50 * fp_tol, atol=50 * fp_tol * np.abs(a).max())
 
 
 def test_reorder_keeps_every_particle(arch):
