@@ -19,28 +19,29 @@ def drift_case(concentration=0.6, **physics):
     })
 
 
-@pytest.mark.parametrize("coriolis", [0.0, 1.46e-4])
-def test_free_drift_matches_drag_balance(arch, coriolis):
+def test_free_drift_matches_drag_balance(arch):
     """Loose ice (N = 0.6: strength ~ 0.6^15, negligible) feels no internal force: after
     spin-up (M / c_w ~ minutes) it drifts at the velocity that balances wind drag, water
     drag and Coriolis.  (Compact ice would not: its N^15 pressure spreads it from the
-    upwind edge in a fast rarefaction wave.)"""
-    cfg = drift_case(coriolis=coriolis)
-    m = Model(cfg)
-    for _ in range(60):
-        m.step()
-    ue, ve = free_drift(cfg)
-    p = m.particles.to_numpy()
-    x0 = np.asarray(p["x"])
-    y0 = np.asarray(p["y"])
-    # the centre of the basin: the edge effects travel ~|v| t ~ 1 km in the hour
-    centre = (np.abs(x0 - 20000.0) < 8000.0) & (np.abs(y0 - 20000.0) < 8000.0)
-    assert centre.sum() > 500
-    np.testing.assert_allclose(p["u"][centre], ue, rtol=2e-4, atol=2e-5)
-    np.testing.assert_allclose(p["v"][centre], ve, rtol=2e-4, atol=2e-5)
-    u, v = m.grid.cell_velocity()
-    np.testing.assert_allclose(u[15:25, 15:25], ue, rtol=2e-4, atol=2e-5)
-    np.testing.assert_allclose(v[15:25, 15:25], ve, rtol=2e-4, atol=2e-5)
+    upwind edge in a fast rarefaction wave.)  Other backends than cpu run the case with
+    Coriolis only (it exercises every term; the CI budget is lavapipe's)."""
+    for coriolis in (0.0, 1.46e-4) if arch == "cpu" else (1.46e-4,):
+        cfg = drift_case(coriolis=coriolis)
+        m = Model(cfg)
+        for _ in range(60):
+            m.step()
+        ue, ve = free_drift(cfg)
+        p = m.particles.to_numpy()
+        x0 = np.asarray(p["x"])
+        y0 = np.asarray(p["y"])
+        # the centre of the basin: the edge effects travel ~|v| t ~ 1 km in the hour
+        centre = (np.abs(x0 - 20000.0) < 8000.0) & (np.abs(y0 - 20000.0) < 8000.0)
+        assert centre.sum() > 500
+        np.testing.assert_allclose(p["u"][centre], ue, rtol=2e-4, atol=2e-5)
+        np.testing.assert_allclose(p["v"][centre], ve, rtol=2e-4, atol=2e-5)
+        u, v = m.grid.cell_velocity()
+        np.testing.assert_allclose(u[15:25, 15:25], ue, rtol=2e-4, atol=2e-5)
+        np.testing.assert_allclose(v[15:25, 15:25], ve, rtol=2e-4, atol=2e-5)
 
 
 def test_free_drift_speed_of_the_ridging_case():
@@ -73,9 +74,10 @@ def test_mass_conserved_and_particles_stay_off_the_walls(arch, fp_tol):
     assert len(np.unique(xy, axis=0)) == len(xy)
 
 
-def test_ice_at_rest_stays_at_rest(arch):
+def test_ice_at_rest_stays_at_rest(cpu_arch):
     """No wind, no current: uniform ice keeps its thickness and concentration (no sign
-    flip of Eq. 5 on noise, no ratchet of h_i)."""
+    flip of Eq. 5 on noise, no ratchet of h_i).  On the cpu only: a long, launch-bound
+    run that costs 75 s on lavapipe; the other model tests run on vulkan."""
     cfg = load_case({"domain": {"length_x": 8000.0, "length_y": 8000.0},
                      "time": {"dt": 9.0, "duration": 900.0}, "wind": {"speed": 0.0},
                      "physics": {"mohr_coulomb": "switch"}})
