@@ -75,7 +75,7 @@ def current() -> dict:
 
 def require() -> dict:
     if not _state:
-        raise BackendError("taichi_ice.init(arch=...) must be called before building a model")
+        raise BackendError("taichi_ice.init(arch=...) must be called before building a model or splatting particles")
     return dict(_state)
 
 

@@ -42,6 +42,8 @@ def _parser() -> argparse.ArgumentParser:
                                                "(e.g. --set wind.speed=20)")
     ren = sub.add_parser("render", help="draw the pictures of a finished run again")
     ren.add_argument("run_dir", help="run directory holding fields.nc")
+    ren.add_argument("--arch", default="cpu", choices=ARCHS,
+                     help="Taichi backend of the particle splats")
     return ap
 
 
@@ -96,6 +98,11 @@ def _cmd_render(args) -> int:
         cfg = load_case(tomllib.loads(ds.attrs["configuration"]))
     except (OSError, KeyError, ValueError) as exc:
         return _fail(f"{path}: not a taichi_ice output file ({exc})")
+    from . import backend
+    try:
+        backend.init(args.arch)
+    except BackendError as exc:
+        return _fail(str(exc))
     ppath, particles = Path(args.run_dir) / "particles.nc", None
     if ppath.is_file():
         try:

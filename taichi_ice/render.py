@@ -144,8 +144,7 @@ def particle_pictures(particles: dict, cfg: dict, out: Path, land_mask=None,
     """``particles_<q>.png`` (the splat, row 0 north) and ``particles_<q>_figure.png`` for
     thickness and concentration."""
     from . import backend
-    if not backend.current():
-        backend.init("cpu")
+    backend.require()                          # the caller chose the backend
     from .splat import QUANTITIES, save_figure, save_png, splatter
     from .config import origin
     lx, ly = cfg["domain"]["length_x"], cfg["domain"]["length_y"]
