@@ -95,6 +95,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "smoothing_min": Key(float, 1.0, "", lo=0.05, hi=1.0,
                              doc="lower bound of l / l0 (Eq. 18 kept from collapsing)"),
         "smoothing_max": Key(float, 2.0, "", lo=1.0, hi=10.0, doc="upper bound of l / l0"),
+        "drift": Key(str, "euler", choices=("euler", "midpoint"),
+                     doc="particle move of Eq. 16: forward Euler with the particle's "
+                         "velocity (the paper), or the explicit midpoint rule (second "
+                         "order; one more G2P sample per half-step)"),
     },
     "time": {
         "dt": _pos("s", 9.0, "time step (two half-steps of dt/2)"),
@@ -125,11 +129,24 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  "interpolated to the cells (path relative to the case file); "
                                  "replaces ice.thickness and ice.concentration"),
         "enabled": Key(bool, True, doc="false: no ice, the tide model runs alone"),
+        "pattern": Key(str, "uniform", choices=("uniform", "ramp_x", "square",
+                                                  "slotted_cylinder"),
+                       doc="where the initial ice is: everywhere; everywhere with the "
+                           "concentration rising linearly from 0 (west wall) to "
+                           "ice.concentration (east wall); a square of side ice.size; or "
+                           "Zalesak's slotted cylinder of diameter ice.size (slot 1/6 of it "
+                           "wide, 5/6 long, open to the south)"),
+        "centre_x": Key(float, None, "m", doc="square, slotted_cylinder: centre x (from the "
+                                               "domain's west edge; default: its middle)"),
+        "centre_y": Key(float, None, "m", doc="square, slotted_cylinder: centre y (from the "
+                                               "domain's south edge; default: its middle)"),
+        "size": _pos("m", 1.0e4, "square: side; slotted_cylinder: diameter"),
     },
     "wind": {
-        "kind": Key(str, "uniform", choices=("uniform", "arctic"),
-                    doc="uniform (wind.speed, wind.direction) or the idealised Arctic "
-                        "Beaufort high + travelling cyclone ([arctic])"),
+        "kind": Key(str, "uniform", choices=("uniform", "arctic", "hunke2001"),
+                    doc="uniform (wind.speed, wind.direction), the idealised Arctic "
+                        "Beaufort high + travelling cyclone ([arctic]), or the analytic "
+                        "box wind of Hunke (2001), periodic over 4 days"),
         "speed": Key(float, 0.0, "m/s", lo=0.0, hi=100.0, doc="uniform wind speed"),
         "direction": Key(float, 270.0, "degree", lo=0.0, hi=360.0,
                          doc="meteorological: where the wind blows from; 270 = from the west"),
@@ -138,7 +155,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  "u, v on (time, y, x) or (time, lat, lon)"),
     },
     "current": {
-        "speed": Key(float, 0.0, "m/s", lo=0.0, hi=10.0, doc="uniform ocean current speed"),
+        "kind": Key(str, "uniform", choices=("uniform", "gyre"),
+                    doc="uniform (current.speed, current.direction) or the clockwise "
+                        "ocean gyre of Hunke (2001): u = s (2y/Ly - 1), v = -s (2x/Lx - 1) "
+                        "with s = current.speed"),
+        "speed": Key(float, 0.0, "m/s", lo=0.0, hi=10.0,
+                     doc="uniform ocean current speed; gyre: its speed at the walls"),
         "direction": Key(float, 90.0, "degree", lo=0.0, hi=360.0,
                          doc="oceanographic: where the current flows to; 90 = toward +x"),
         "file": Key(str, "", doc="gridded NetCDF current u, v (path relative to the case file); "
@@ -208,6 +230,31 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "zeta_max_factor": _pos("s", 2.5e8, "proportional cap: zeta_max = factor * P"),
         "delta_min": _pos("1/s", 2e-9, "floor of the deformation rate Delta"),
         "advection": Key(bool, True, doc="keep the momentum advection terms (Eq. 10, 11)"),
+        "latitude": Key(float, None, "degree_north", lo=-90.0, hi=90.0,
+                        doc="basin and arctic domains: Coriolis f = 2 Omega sin(latitude) "
+                            "instead of physics.coriolis"),
+        "transport": Key(str, "particles", choices=("particles", "eulerian"),
+                         doc="how thickness and concentration move: on the Lagrangian "
+                             "particles (the modified PIC method) or advected on the grid "
+                             "by physics.eulerian_scheme (the classic Hibler-type baseline)"),
+        "eulerian_scheme": Key(str, "upwind", choices=("upwind", "van_leer"),
+                               doc="Eulerian transport: first-order upwind, or second-order "
+                                   "flux-limited (van Leer limiter)"),
+        "dynamics": Key(str, "vp", choices=("vp", "prescribed"),
+                        doc="vp: the momentum equation with the viscous-plastic rheology; "
+                            "prescribed: the ice moves with the [prescribed] velocity "
+                            "(advection tests)"),
+    },
+    "prescribed": {
+        "kind": Key(str, "rotation", choices=("rotation", "uniform"),
+                    doc="physics.dynamics = 'prescribed': solid-body rotation about the "
+                        "domain centre, or a uniform drift"),
+        "period": _pos("s", 1036800.0, "rotation: time of one revolution (default 12 days)"),
+        "sense": Key(str, "clockwise", choices=("clockwise", "counterclockwise"),
+                     doc="rotation: the sense of the rotation seen from above"),
+        "speed": Key(float, 0.1, "m/s", lo=0.0, hi=10.0, doc="uniform: drift speed"),
+        "direction": Key(float, 90.0, "degree", lo=0.0, hi=360.0,
+                         doc="uniform: where the ice drifts to; 90 = toward +x"),
     },
     "arctic": {
         "x_min": Key(float, -3.2e6, "m", lo=-6e6, hi=6e6,
@@ -377,6 +424,7 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
         _lonlat_extent(src, cfg, given)
     if cfg["grid"]["dy"] is None:
         cfg["grid"]["dy"] = cfg["grid"]["dx"]
+    _coriolis_from_latitude(src, cfg, given)
     for section, name in FILE_KEYS:
         value = cfg[section][name]
         if value and check_files:
@@ -424,6 +472,24 @@ def _lonlat_extent(src: str, cfg: dict, given: set) -> None:
             raise ConfigError(f"{src}: key '{section}.{name}' is set, but domain.kind = "
                               "'lonlat' takes its extent from domain.lon_min ... lat_max and "
                               "grid.dlon, grid.dlat; allowed: leave it out")
+
+
+def _coriolis_from_latitude(src: str, cfg: dict, given: set) -> None:
+    """``physics.latitude`` sets ``physics.coriolis`` = 2 Omega sin(latitude)."""
+    ph = cfg["physics"]
+    if ph["latitude"] is None:
+        return
+    if cfg["domain"]["kind"] == "lonlat":
+        raise ConfigError(f"{src}: key 'physics.latitude' is set, but a lonlat domain takes "
+                          "its Coriolis parameter from each row's latitude; allowed: leave "
+                          "it out")
+    from .geo import OMEGA
+    f = 2.0 * OMEGA * math.sin(math.radians(ph["latitude"]))
+    if ("physics", "coriolis") in given and not math.isclose(ph["coriolis"], f, rel_tol=1e-9,
+                                                            abs_tol=1e-15):
+        raise ConfigError(f"{src}: keys 'physics.coriolis' and 'physics.latitude' both give "
+                          "the Coriolis parameter; allowed: one of them")
+    ph["coriolis"] = f
 
 
 def start_datetime(cfg: dict, src: str = "case"):
@@ -490,6 +556,7 @@ def _check_consistency(src: str, cfg: dict) -> None:
                               "domain.kind = 'arctic'; allowed: a basin or lonlat domain")
         if cfg["current"]["file"] or cfg["current"]["speed"] > 0.0:
             key = "current.file" if cfg["current"]["file"] else "current.speed"
+            key = "current.kind" if cfg["current"]["kind"] == "gyre" else key
             raise ConfigError(f"{src}: keys '{key}' and 'tide.enabled' both give the "
                               "current; allowed: one of them")
         from .constituents import CONSTITUENTS
@@ -512,6 +579,27 @@ def _check_consistency(src: str, cfg: dict) -> None:
         raise ConfigError(f"{src}: key 'solver.p2g' = 'atomic' cannot give a deterministic "
                           "run (float atomics add in any order); allowed with "
                           "solver.deterministic: 'auto', 'serial' or 'tiles'")
+    ice = cfg["ice"]
+    if ice["pattern"] != "uniform":
+        if cfg["domain"]["kind"] != "basin":
+            raise ConfigError(f"{src}: key 'ice.pattern' = {ice['pattern']!r} needs "
+                              "domain.kind = 'basin'; allowed: 'uniform' elsewhere")
+        if ice["file"]:
+            raise ConfigError(f"{src}: keys 'ice.pattern' and 'ice.file' both give the "
+                              "initial ice; allowed: one of them")
+    if cfg["wind"]["kind"] == "hunke2001" and cfg["domain"]["kind"] != "basin":
+        raise ConfigError(f"{src}: key 'wind.kind' = 'hunke2001' needs domain.kind = "
+                          "'basin' (the wind is defined on the box)")
+    if cfg["current"]["kind"] == "gyre":
+        if cfg["domain"]["kind"] != "basin":
+            raise ConfigError(f"{src}: key 'current.kind' = 'gyre' needs domain.kind = "
+                              "'basin' (the gyre is defined on the box)")
+        if cfg["current"]["file"]:
+            raise ConfigError(f"{src}: keys 'current.kind' = 'gyre' and 'current.file' both "
+                              "give the current; allowed: one of them")
+    if cfg["physics"]["transport"] == "eulerian" and cfg["output"]["particle_interval"] > 0:
+        raise ConfigError(f"{src}: key 'output.particle_interval' needs particles; allowed "
+                          "with physics.transport = 'eulerian': 0")
     if p["smoothing_min"] > p["smoothing_max"]:
         raise ConfigError(f"{src}: key 'particles.smoothing_min' exceeds "
                           "particles.smoothing_max; allowed: min <= max")
@@ -536,6 +624,8 @@ def to_toml(cfg: dict) -> str:
     for section, table in cfg.items():
         lines.append(f"[{section}]")
         for name, value in table.items():
+            if value is None:                     # an optional key left out
+                continue
             if isinstance(value, bool):
                 text = "true" if value else "false"
             elif isinstance(value, str):

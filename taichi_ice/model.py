@@ -9,6 +9,12 @@ One step is two half-steps of dt/2 (Sec. 3.2).  Each half-step, in order:
 4. drift    particles move by dt/2                                     (Eq. 16)
 5. density  cell lists, SPH density and smoothing length              (Eq. 17-18)
 6. ice      concentration and thickness with the ridging cap           (Eq. 19-20)
+
+With ``physics.transport = "eulerian"`` (the classic baseline of issue 6) there are no
+particles: h and N live on the cell centres, steps 1 and 3-6 become the strength from the
+grid's own h and N, and h and N advected by the new U, V (kernels/advection.py) with the
+cap N <= N_max.  With ``physics.dynamics = "prescribed"`` the momentum sweeps are skipped
+and U, V keep the analytic velocity they were given.
 """
 
 import math
@@ -19,7 +25,8 @@ import taichi as ti
 from . import backend
 from .config import EARTH_RADIUS, ConfigError, grid_shape, origin, start_datetime
 from .grid import Grid
-from .kernels import momentum, rheology, sph, transfer
+from . import idealized
+from .kernels import advection, momentum, rheology, sph, transfer
 from .kernels.funcs import x_scale
 from .particles import Particles, lattice
 
@@ -163,6 +170,8 @@ class Model:
             shape = (nx, ny)
             h_cell = np.full(shape, cfg["ice"]["thickness"])
             n_cell = np.full(shape, cfg["ice"]["concentration"])
+            if cfg["ice"]["pattern"] != "uniform":       # the grid's share of the shape
+                n_cell = n_cell * idealized.cell_fraction(cfg, nx, ny, dx, dy)
         g = self.grid = Grid(nx, ny, dx, dy)
         if kind == "lonlat":
             g.set_metric(geo, EARTH_RADIUS)
@@ -194,21 +203,50 @@ class Model:
         if self.ice_enabled:                  # wind and current act on the ice only
             self._forcing_files(cfg)
         self.particles = None
-        self.deterministic = True              # the tide model alone has no atomics
+        self.deterministic = True              # the tide model and the grid: no atomics
+        ph = cfg["physics"]
+        self.eulerian = ph["transport"] == "eulerian"
+        self.prescribed = ph["dynamics"] == "prescribed"
+        if self.prescribed:                  # the velocity is given, once and for all
+            u, v = idealized.prescribed_velocity(cfg, g)
+            g.u.from_numpy(u)
+            g.v.from_numpy(v)
         if not self.ice_enabled:             # the tide model alone: spun up to t = 0
             self.tide.advance_to(0.0)
             return
 
-        # particles: n x n per water cell with ice, carrying their cell's h_i and N
         ice = (1 - self.land_mask) * (n_cell > 0) * (h_cell > 0)
         if not ice.any():
             raise ConfigError("the case has no ice to simulate: every cell is land or "
                               "ice-free (domain, ice)")
-        x, y = lattice(nx, ny, dx, dy, npc, ice)
-        ci = np.minimum((x // dx).astype(np.int64), nx - 1)
-        cj = np.minimum((y // dy).astype(np.int64), ny - 1)
-        h0, n0 = h_cell[ci, cj], n_cell[ci, cj]
-        del ci, cj
+        if self.eulerian:                    # h and N live on the grid
+            water = 1 - self.land_mask
+            g.concentration.from_numpy(n_cell * water * (h_cell > 0))
+            g.thickness.from_numpy(n_cell * h_cell * water)
+            g.flux_x = ti.field(float, (nx + 1, ny))              # face fluxes (scratch)
+            g.flux_y = ti.field(float, (nx, ny + 1))
+            self.order = 2 if ph["eulerian_scheme"] == "van_leer" else 1
+            self.update_forcing()
+            advection.grid_begin(g, self.law, self.phys)       # the grid at t = 0
+            rheology.viscosities(g, self.law, self.phys)
+            return
+
+        # particles: n x n per water cell with ice, carrying their cell's h_i and N (or,
+        # for an analytic shape, its value at the particle)
+        if cfg["ice"]["pattern"] != "uniform" and kind == "basin":
+            x, y = lattice(nx, ny, dx, dy, npc, 1 - self.land_mask)
+            frac = idealized.pattern_value(cfg, x, y)
+            keep = frac > 0
+            x, y = x[keep], y[keep]
+            h0 = np.full(len(x), cfg["ice"]["thickness"])
+            n0 = cfg["ice"]["concentration"] * frac[keep]
+            del frac, keep
+        else:
+            x, y = lattice(nx, ny, dx, dy, npc, ice)
+            ci = np.minimum((x // dx).astype(np.int64), nx - 1)
+            cj = np.minimum((y // dy).astype(np.int64), ny - 1)
+            h0, n0 = h_cell[ci, cj], n_cell[ci, cj]
+            del ci, cj
         split = 2                                                 # SPH bins per cell
         # sorted bins cost nothing measurable on the CPU (tools/bench.py
         # --compare-deterministic), so the CPU always has them; GPUs keep their atomics
@@ -216,6 +254,7 @@ class Model:
         det = cfg["solver"]["deterministic"] or not g.gpu
         self.particles = p = Particles(len(x), (split * nx, split * ny), (dx / split, dy / split),
                                        deterministic=det)
+        p.midpoint = cfg["particles"]["drift"] == "midpoint"
         g.p2g_mode = transfer.p2g_mode(cfg["solver"]["p2g"], g.gpu, p.n, det)
         self.deterministic = det and g.p2g_mode != "atomic"
         rho = self.phys.rho_ice
@@ -242,6 +281,11 @@ class Model:
         if cfg["wind"]["kind"] == "arctic":
             from .arctic import wind_from_config
             self.wind = wind_from_config(cfg)
+        self.hunke_wind = cfg["wind"]["kind"] == "hunke2001"
+        if cfg["current"]["kind"] == "gyre":
+            u, v = idealized.gyre_current(cfg, self.grid)
+            self.grid.current_u.from_numpy(u)
+            self.grid.current_v.from_numpy(v)
         duration = cfg["time"]["duration"]
         for key, name in (("wind", "wind_file"), ("current", "current_file")):
             path = cfg[key]["file"]
@@ -298,6 +342,8 @@ class Model:
         if self.wind is not None:
             cx, cy = self.wind.centre(t)
             self._launch(self.wind.fill, g, g.x_origin, g.y_origin, cx, cy)
+        if self.hunke_wind:
+            self._launch(idealized.hunke_wind, g, t)
         if self.wind_file is not None:
             if hasattr(self.wind_file, "prepare"):
                 g.wind_u.from_numpy(self.wind_file.at(t, "u"))
@@ -333,7 +379,8 @@ class Model:
         self.half_step(first=False)
         self.steps += 1
         self.time = self.steps * self.dt
-        if self.reorder_interval and self.steps % self.reorder_interval == 0:
+        if (self.particles is not None and self.reorder_interval
+                and self.steps % self.reorder_interval == 0):
             self.reorder()
 
     def reorder(self) -> None:
@@ -350,14 +397,20 @@ class Model:
         g, p, law, phys = self.grid, self.particles, self.law, self.phys
         dt = 0.5 * self.dt
         launch = self._launch
-        launch(_begin_half_step, g, p, law, phys)           # P2G
+        if self.eulerian:
+            launch(advection.grid_begin, g, law, phys)      # M and P from the grid's h, N
+        else:
+            launch(_begin_half_step, g, p, law, phys)       # P2G
         sweeps = (_u_lines, _v_lines) if first else (_v_lines, _u_lines)
-        for _ in range(self.iterations):                    # momentum line sweeps
+        for _ in range(0 if self.prescribed else self.iterations):   # momentum sweeps
             launch(rheology.viscosities, g, law, phys)      # Eq. 2-5
             for sweep in sweeps:
                 for parity in (0, 1):                       # red, then black lines
                     launch(sweep, g, phys, dt, parity)
-        launch(_end_half_step, g, p, phys, dt)              # G2P, drift, density, ice
+        if self.eulerian:                                   # h, N advected, ridging cap
+            launch(advection.transport, g, phys, dt, self.order, first)
+        else:
+            launch(_end_half_step, g, p, phys, dt)          # G2P, drift, density, ice
 
     # -- diagnostics -------------------------------------------------------------------
     def check_particles(self, cfl_max: float) -> str | None:
@@ -365,7 +418,7 @@ class Model:
         last step; otherwise a one-line description of the first offender."""
         p = self.particles
         if p is None:
-            return None
+            return self._check_grid(cfl_max) if self.ice_enabled else None
         if not hasattr(self, "_worst"):
             self._worst = ti.field(ti.i32, 3)
         _worst_particle(self.grid, p, self.dt, self._worst)
@@ -383,6 +436,34 @@ class Model:
         where = self._place(float(p.x[k]), float(p.y[k]))
         return (f"particle {int(p.ident[k])} moved {cfl:.3g} cells in one step near {where} "
                 f"(velocity {float(p.u[k]):.3g}, {float(p.v[k]):.3g} m/s); allowed: "
+                f"solver.cfl_max = {cfl_max:g} -- reduce time.dt")
+
+    def _check_grid(self, cfl_max: float) -> str | None:
+        """The Eulerian counterpart of the particle check: finite ice and velocities, and
+        Courant numbers |U| dt / dx of at most ``cfl_max`` where there is ice."""
+        g = self.grid
+        h = g.thickness.to_numpy()
+        if not np.all(np.isfinite(h)):
+            i, j = np.argwhere(~np.isfinite(h))[0]
+            return (f"non-finite ice thickness near {self._place((i + 0.5) * g.dx, (j + 0.5) * g.dy)}"
+                    f"{self._grid_nan()}; the forcing or the time step may be at fault")
+        nan = self._grid_nan()
+        if nan:
+            return f"non-finite grid velocity{nan}; the forcing or the time step may be at fault"
+        u, v = g.u.to_numpy(), g.v.to_numpy()
+        dxr = g.dx * g.mx_c.to_numpy()[None, :]
+        cu = np.abs(u) * self.dt / dxr
+        cv = np.abs(v) * self.dt / g.dy
+        ice = h > 0
+        cu = np.where(np.pad(ice, ((1, 0), (0, 0))) | np.pad(ice, ((0, 1), (0, 0))), cu, 0)
+        cv = np.where(np.pad(ice, ((0, 0), (1, 0))) | np.pad(ice, ((0, 0), (0, 1))), cv, 0)
+        worst = max(cu.max(), cv.max())
+        if worst <= cfl_max:
+            return None
+        name, arr, dx0, dy0 = ("U", cu, 0.0, 0.5) if cu.max() >= cv.max() else ("V", cv, 0.5, 0.0)
+        i, j = np.unravel_index(np.argmax(arr), arr.shape)
+        return (f"the ice moved {worst:.3g} cells in one step on the grid ({name} near "
+                f"{self._place((i + dx0) * g.dx, (j + dy0) * g.dy)}); allowed: "
                 f"solver.cfl_max = {cfl_max:g} -- reduce time.dt")
 
     def _place(self, x: float, y: float) -> str:
@@ -405,8 +486,10 @@ class Model:
         return ""
 
     def particle_mass(self) -> float:
+        """The ice mass the model carries (kg): on the particles, or on the grid with
+        Eulerian transport."""
         if self.particles is None:
-            return 0.0
+            return self.grid_mass() if self.ice_enabled and self.eulerian else 0.0
         return float(np.sum(self.particles.mass.to_numpy()))
 
     def grid_mass(self) -> float:

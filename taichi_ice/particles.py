@@ -34,6 +34,7 @@ class Particles:
                  deterministic: bool = False):
         self.n = int(n)
         self.deterministic = bool(deterministic)   # bins sorted by index (sph.bin_stage)
+        self.midpoint = False                      # drift rule (transfer.drift_stage)
         from . import backend
         from .grid import SERIAL_CELLS
         # like the grid's small loops: few particles are cheaper serially on the CPU

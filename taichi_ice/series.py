@@ -120,13 +120,26 @@ class PointSeries:
                                    "v_ice", "ice_speed")}
         m = self.model
         if m.particles is None:
-            return nan
+            if not (m.ice_enabled and m.eulerian):
+                return nan
+            return self._grid_ice_at(x, y)
         _gaussian_sums(m.grid, m.particles, x, y, self.sums)
         wn, wh, wu, wv = (float(v) for v in self.sums.to_numpy())
         if wn <= 1e-12:
             return {**nan, "thickness": 0.0, "concentration": 0.0}
         u, v = wu / wn, wv / wn
         return {"thickness": wh, "concentration": wn, "ice_thickness": wh / wn,
+                "u_ice": u, "v_ice": v, "ice_speed": math.hypot(u, v)}
+
+    def _grid_ice_at(self, x, y) -> dict:
+        """Eulerian transport: the grid's h, N and cell-centre velocity, bilinear."""
+        g = self.model.grid
+        uc, vc = g.cell_velocity()
+        h = self._bilinear(g.thickness.to_numpy(), x, y)
+        n = self._bilinear(g.concentration.to_numpy(), x, y)
+        u, v = self._bilinear(uc, x, y), self._bilinear(vc, x, y)
+        return {"thickness": h, "concentration": n,
+                "ice_thickness": h / n if n > 1e-12 else np.nan,
                 "u_ice": u, "v_ice": v, "ice_speed": math.hypot(u, v)}
 
     def _bilinear(self, f, x, y) -> float:

@@ -94,3 +94,34 @@ def test_walls_carry_no_flux(arch, fp_tol):
     out = q.to_numpy()
     assert abs(out.sum() - 0.5 * 80) <= 100 * fp_tol * 40
     assert out[0].max() < 1e-6 and out[-1].min() > 0.5
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_negative_velocity_is_the_mirror_image(arch, fp_tol, order, axis):
+    """The upwind side, the limiter's ratio and the sign of the Lax-Wendroff correction
+    follow the velocity: the step carried by -U is the mirror image of the step carried
+    by +U (a correction with |U| instead of U passed the tests above and smeared a
+    rotating cylinder as badly as upwind)."""
+    n = 60
+    shape = (n, NY) if axis == "x" else (NY, n)
+    sweep = advection.x_sweep if axis == "x" else advection.y_sweep
+    profile = np.clip((np.arange(n) - 20.0) / 4.0, 0.0, 1.0) * (np.arange(n) < 40)
+    outs = []
+    for sign in (1.0, -1.0):
+        g = Grid(shape[0], shape[1], DX, DX)
+        q = ti.field(float, shape)
+        flux = ti.field(float, (shape[0] + 1, shape[1]) if axis == "x" else
+                        (shape[0], shape[1] + 1))
+        line = profile if sign > 0 else profile[::-1]
+        q0 = np.broadcast_to(line[:, None], shape) if axis == "x" else \
+            np.broadcast_to(line[None, :], shape)
+        q.from_numpy(np.ascontiguousarray(q0))
+        (g.u if axis == "x" else g.v).fill(sign * U)
+        for _ in range(20):
+            sweep(g, q, flux, DT, order)
+        out = q.to_numpy()
+        out = out[:, 1] if axis == "x" else out[1, :]
+        outs.append(out if sign > 0 else out[::-1])
+    assert np.max(np.abs(outs[0] - outs[1])) <= 100 * fp_tol
+    assert np.max(np.abs(outs[0] - profile)) > 0.05        # it did move

@@ -250,12 +250,24 @@ def g2p_stage(g: ti.template(), p: ti.template()):
 @ti.func
 def drift_stage(g: ti.template(), p: ti.template(), dt):
     """Eq. (16): move the particles by ``dt``; a move that would end in a land cell is
-    dropped along that axis, and the walls reflect."""
+    dropped along that axis, and the walls reflect.
+
+    Eq. (16) is a forward-Euler step with the particle's own velocity.  With
+    ``p.midpoint`` (``particles.drift = "midpoint"``) the velocity is sampled again half a
+    move ahead and the particle moves with that: the explicit midpoint rule, second order
+    in dt.  Forward Euler's map x + dt u(x) has Jacobian 1 + (omega dt)^2 in a rotation
+    of rate omega, so it spreads a rotating floe (area +7 % over one revolution of the
+    slotted-cylinder case); the midpoint rule's is 1 + (omega dt)^4 / 4."""
     ti.loop_config(serialize=p.serial)
     for k in range(p.n):
         x, y = p.x[k], p.y[k]
-        xn = reflect(x + dt * p.u[k] / x_scale(g, y), g.length_x)
-        yn = reflect(y + dt * p.v[k], g.length_y)
+        u, v = p.u[k], p.v[k]
+        if ti.static(p.midpoint):
+            xm = reflect(x + 0.5 * dt * u / x_scale(g, y), g.length_x)
+            ym = reflect(y + 0.5 * dt * v, g.length_y)
+            u, v = sample_u(g, xm, ym), sample_v(g, xm, ym)
+        xn = reflect(x + dt * u / x_scale(g, y), g.length_x)
+        yn = reflect(y + dt * v, g.length_y)
         if ti.static(g.has_land):
             i0, j0 = int(x / g.dx), int(y / g.dy)
             i1, j1 = int(xn / g.dx), int(yn / g.dy)
