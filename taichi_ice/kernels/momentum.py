@@ -6,7 +6,7 @@ For U on x-face (i, j) between cells i-1 and i (and V likewise on y-faces), per 
 
 with ``F_x = d(sigma_11)/dx + d(sigma_12)/dy`` from the VP stress resultants
 ``sigma_11 = (zeta + eta) e11 + (zeta - eta) e22 - P/2``, ``sigma_12 = 2 eta e12``, and the
-quadratic drags linearised about the current iterate, ``c = rho C |V_a - V|`` (Sec. 2.1).
+quadratic drags Newton-linearised about the current iterate (:func:`drag`; Sec. 2.1).
 Backward Euler over the half-step: the terms coupling U along its own line (the x-line of
 row j) are implicit and go into a tridiagonal system; the terms coupling other lines (the
 neighbouring rows, the V cross terms, Coriolis) take the latest iterate.  Lines are swept
@@ -16,6 +16,23 @@ driver repeats the sweep, re-evaluating viscosities and drags, to converge the c
 import taichi as ti
 
 from .tridiag import thomas, thomas_block
+
+
+@ti.func
+def drag(rho_c, ext, ext_other, vel, vel_other):
+    """One component of the quadratic drag ``rho C |V_e - V| (V_e - V)`` (V_e the wind or
+    the current), Newton-linearised about the current iterate V_k: ``f - k V`` with
+    ``k = rho C (|D| + D_x^2 / |D|)`` (D = V_e - V_k, D_x this component; the derivative
+    of the drag) into the diagonal and ``f = rho C |D| D_x + k V_k`` into the right side.
+    The fixed point is the same as with the plain coefficient ``rho C |D|``, but the
+    iteration converges: with the plain coefficient a face without ice (no inertia)
+    jumped between the wind speed and the current from one iterate to the next (with no
+    water drag at V = V_w, the air drag alone sets V = V_a, and back), and the particles
+    at an ice edge sampled those faces."""
+    dx_ = ext - vel
+    mag = ti.sqrt(dx_ * dx_ + (ext_other - vel_other) ** 2)
+    k = rho_c * (mag + dx_ * dx_ / ti.max(mag, 1e-12))
+    return k, rho_c * mag * dx_ + k * vel
 
 
 @ti.func
@@ -66,8 +83,8 @@ def _u_row(g: ti.template(), phys: ti.template(), dt, i, j):
         wu, wv = g.wind_u[i, j], _vbar(g, g.wind_v, i, j)
         cu, cv = g.current_u[i, j], _vbar(g, g.current_v, i, j)
         ui = g.u[i, j]
-        ca = phys.rho_air * phys.drag_air * ti.sqrt((wu - ui) ** 2 + (wv - vb) ** 2)
-        cw = phys.rho_water * phys.drag_water * ti.sqrt((cu - ui) ** 2 + (cv - vb) ** 2)
+        ca, fa = drag(phys.rho_air * phys.drag_air, wu, wv, ui, vb)
+        cw, fw = drag(phys.rho_water * phys.drag_water, cu, cv, ui, vb)
         a = -dt * zp_w / dx ** 2
         c = -dt * zp_e / dx ** 2
         b = mu + dt * ((zp_w + zp_e) / dx ** 2 + (en + es) / g.dy ** 2 + ca + cw)
@@ -80,7 +97,7 @@ def _u_row(g: ti.template(), phys: ti.template(), dt, i, j):
                  - (g.pressure[i, j] - g.pressure[i - 1, j]) / (2.0 * dx)
                  + (en * un + es * us) / g.dy ** 2
                  + (en * vx_n - es * vx_s) / g.dy
-                 + ca * wu + cw * cu
+                 + fa + fw
                  + mu * f * vb
                  - mu * phys.gravity * (g.ssh[i, j] - g.ssh[i - 1, j]) / dx)
         if ti.static(phys.advection):
@@ -152,8 +169,8 @@ def v_lines(g: ti.template(), phys: ti.template(), dt, parity):
                 wu, wv = _ubar(g, g.wind_u, i, j), g.wind_v[i, j]
                 cu, cv = _ubar(g, g.current_u, i, j), g.current_v[i, j]
                 vi = g.v[i, j]
-                ca = phys.rho_air * phys.drag_air * ti.sqrt((wu - ub) ** 2 + (wv - vi) ** 2)
-                cw = phys.rho_water * phys.drag_water * ti.sqrt((cu - ub) ** 2 + (cv - vi) ** 2)
+                ca, fa = drag(phys.rho_air * phys.drag_air, wv, wu, vi, ub)
+                cw, fw = drag(phys.rho_water * phys.drag_water, cv, cu, vi, ub)
                 a = -dt * zp_s / g.dy ** 2
                 c = -dt * zp_n / g.dy ** 2
                 b = mv + dt * ((zp_s + zp_n) / g.dy ** 2 + (ee + ew) / dx ** 2 + ca + cw)
@@ -166,7 +183,7 @@ def v_lines(g: ti.template(), phys: ti.template(), dt, parity):
                          - (g.pressure[i, j] - g.pressure[i, j - 1]) / (2.0 * g.dy)
                          + (ee * ve + ew * vw) / dx ** 2
                          + (ee * uy_e - ew * uy_w) / dx
-                         + ca * wv + cw * cv
+                         + fa + fw
                          - mv * f * ub
                          - mv * phys.gravity * (g.ssh[i, j] - g.ssh[i, j - 1]) / g.dy)
                 if ti.static(phys.advection):
