@@ -405,6 +405,8 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
             if name not in SCHEMA[section]:
                 raise ConfigError(f"{src}: unknown key '{section}.{name}'; allowed in "
                                   f"[{section}]: " + ", ".join(SCHEMA[section]))
+            if value is None and SCHEMA[section][name].default is None:
+                continue            # an optional key left out (a resolved dict has them)
             cfg[section][name] = _check_value(src, section, name, SCHEMA[section][name], value)
 
     if isinstance(overrides, dict):

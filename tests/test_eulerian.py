@@ -1,0 +1,144 @@
+"""The Eulerian baseline through the whole model (physics.transport = "eulerian"), the
+prescribed velocities and the analytic cases' ingredients (taichi_ice/idealized.py), and
+the case keys of issue 6."""
+import math
+
+import numpy as np
+import pytest
+
+import taichi_ice
+from conftest import ROOT
+from taichi_ice.config import ConfigError, load_case
+from taichi_ice.geo import OMEGA
+from taichi_ice.idealized import cell_fraction, pattern_value
+from taichi_ice.model import Model
+
+EULER = {"transport": "eulerian"}
+
+
+def ridge_box(**physics):
+    """Ice driven against the east wall of a narrow basin: convergence and ridging."""
+    return load_case({
+        "domain": {"length_x": 8000.0, "length_y": 2000.0},
+        "grid": {"dx": 400.0}, "time": {"dt": 9.0, "duration": 1800.0},
+        "ice": {"thickness": 0.2, "concentration": 0.9},
+        "wind": {"speed": 15.0, "direction": 270.0},
+        "physics": physics, "output": {"pictures": False, "interval": 900.0},
+    })
+
+
+@pytest.mark.parametrize("scheme", ["upwind", "van_leer"])
+def test_eulerian_ridging_conserves_volume_and_caps_concentration(arch, fp_tol, scheme):
+    """Ice piled against a wall: the volume stays to round-off (walls carry no flux), N
+    never exceeds N_max, and the volume the cap takes from N goes into h_i = h / N."""
+    cfg = ridge_box(**EULER, eulerian_scheme=scheme, max_concentration=0.95)
+    m = Model(cfg)
+    g = m.grid
+    assert m.particles is None
+    v0 = float(g.thickness.to_numpy().sum())
+    for _ in range(200):
+        m.step()
+    h, n = g.thickness.to_numpy(), g.concentration.to_numpy()
+    assert abs(h.sum() - v0) <= 1e3 * fp_tol * v0
+    assert n.max() <= 0.95 + fp_tol and n.min() >= 0.0 and h.min() >= 0.0
+    hi = g.ice_thickness.to_numpy()
+    east = n[-1].mean()
+    assert east == pytest.approx(0.95, abs=1e-6)           # capped at the east wall
+    assert hi[-1].mean() > 0.2 * 1.05                     # where it ridged
+    np.testing.assert_allclose(hi[n > 1e-9], (h / np.where(n > 1e-9, n, 1))[n > 1e-9],
+                               rtol=1e-6)
+    assert m.launches == 200 * 2 * (2 + 2 * 5)     # grid_begin, transport, 2 x (nu + 4 sweeps)
+
+
+def test_prescribed_rotation_is_solid_body_on_the_c_grid(cpu_arch):
+    cfg = load_case(ROOT / "cases" / "slotted_cylinder.toml")
+    m = Model(cfg)
+    g = m.grid
+    u, v = g.u.to_numpy(), g.v.to_numpy()
+    omega = 2 * math.pi / cfg["prescribed"]["period"]
+    L = cfg["domain"]["length_y"]
+    yc = (np.arange(g.ny) + 0.5) * g.dy
+    np.testing.assert_allclose(u[5], omega * (yc - L / 2), rtol=1e-12)      # clockwise
+    xc = (np.arange(g.nx) + 0.5) * g.dx
+    np.testing.assert_allclose(v[:, 5], -omega * (xc - L / 2), rtol=1e-12)
+    assert np.all(u[0] == 0) and np.all(u[-1] == 0) and np.all(v[:, 0] == 0)   # walls
+    u0 = u.copy()
+    m.step()
+    np.testing.assert_array_equal(g.u.to_numpy(), u0)      # no momentum solve
+
+
+def test_slotted_cylinder_shape():
+    cfg = load_case(ROOT / "cases" / "slotted_cylinder.toml")
+    cx, cy, d = 400e3, 600e3, 240e3
+    x = np.array([cx, cx, cx + 0.3 * d, cx, cx + d / 12 + 1.0, cx])
+    y = np.array([cy + 0.4 * d, cy - 0.3 * d, cy, cy + 0.6 * d, cy - 0.45 * d, cy - 0.49 * d])
+    np.testing.assert_array_equal(pattern_value(cfg, x, y), [1, 0, 1, 0, 1, 0])
+    frac = cell_fraction(cfg, 80, 80, 1e4, 1e4)
+    slot = d / 6 * 5 * d / 6
+    area = math.pi * (d / 2) ** 2 - slot
+    assert frac.sum() * 1e8 == pytest.approx(area, rel=0.01)
+
+
+def test_hunke_forcing_matches_the_formulas(cpu_arch):
+    cfg = load_case(ROOT / "cases" / "box_hunke2001.toml")
+    m = Model(cfg)
+    g = m.grid
+    t = 0.5 * cfg["time"]["dt"]                         # the first step's middle
+    L = g.length_x
+    s = math.sin(2 * math.pi * t / (4 * 86400.0)) - 3.0
+    wu = g.wind_u.to_numpy()
+    i, j = 20, 50
+    x, y = i * g.dx, (j + 0.5) * g.dy
+    assert wu[i, j] == pytest.approx(5 + s * math.sin(2 * math.pi * x / L) * math.sin(math.pi * y / L))
+    wv = g.wind_v.to_numpy()
+    x, y = (i + 0.5) * g.dx, j * g.dy
+    assert wv[i, j] == pytest.approx(5 + s * math.sin(math.pi * x / L) * math.sin(2 * math.pi * y / L))
+    cu, cv = g.current_u.to_numpy(), g.current_v.to_numpy()
+    assert cu[3, j] == pytest.approx(0.1 * (2 * (j + 0.5) * g.dy / L - 1))
+    assert cv[i, 3] == pytest.approx(-0.1 * (2 * (i + 0.5) * g.dx / L - 1))
+    # the initial concentration rises linearly in x on the particles
+    p = m.particles.to_numpy(("x", "concentration"))
+    np.testing.assert_allclose(p["concentration"], p["x"] / L, rtol=1e-12)
+
+
+def test_eulerian_run_restarts_exactly_and_samples_series(cpu_arch, tmp_path):
+    """A checkpointed Eulerian run resumed half way ends with the uninterrupted run's
+    fields, bit for bit (h and N are grid fields, so the checkpoint holds them); the point
+    series samples the grid."""
+    case = {"domain": {"length_x": 40000.0, "length_y": 40000.0}, "grid": {"dx": 2000.0},
+            "time": {"dt": 600.0, "duration": 36000.0},
+            "ice": {"pattern": "square", "size": 12000.0, "thickness": 0.5,
+                    "concentration": 0.7},
+            "wind": {"speed": 10.0, "direction": 250.0},
+            "physics": {**EULER, "eulerian_scheme": "van_leer", "latitude": 75.0},
+            "output": {"pictures": False, "interval": 6000.0, "series": "P@20000,20000",
+                       "checkpoint_interval": 18000.0}}
+    whole = taichi_ice.run(case, out=tmp_path / "whole")
+    half = dict(case, time={"dt": 600.0, "duration": 18000.0})
+    taichi_ice.run(half, out=tmp_path / "half")
+    again = taichi_ice.resume(tmp_path / "half", ["time.duration=36000.0"])
+    for var in ("thickness", "concentration", "u", "v"):
+        np.testing.assert_array_equal(again[var].values, whole[var].values)
+    import xarray as xr
+    with xr.open_dataset(tmp_path / "whole" / "series_P.nc") as s:
+        assert np.all(np.isfinite(s["thickness"].values))
+        assert float(s["thickness"][0]) == pytest.approx(0.35, rel=1e-6)
+    cfg = load_case(case)
+    assert cfg["physics"]["coriolis"] == pytest.approx(2 * OMEGA * math.sin(math.radians(75)))
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"ice": {"pattern": "square", "file": "x.nc"}}, "ice.pattern"),
+    ({"physics": {"latitude": 70.0, "coriolis": 1e-4}}, "physics.latitude"),
+    ({"physics": {"transport": "grid"}}, "physics.transport"),
+    ({"physics": {"transport": "eulerian"}, "output": {"particle_interval": 60.0}},
+     "output.particle_interval"),
+    ({"wind": {"kind": "hunke2001"}, "domain": {"kind": "arctic"}}, "wind.kind"),
+    ({"current": {"kind": "gyre", "file": "c.nc"}}, "current.kind"),
+    ({"prescribed": {"period": -1.0}}, "prescribed.period"),
+    ({"particles": {"drift": "rk4"}}, "particles.drift"),
+])
+def test_bad_issue6_keys(change, words):
+    with pytest.raises(ConfigError) as err:
+        load_case(change, check_files=False)
+    assert words in str(err.value) and "\n" not in str(err.value)
