@@ -86,12 +86,13 @@ def error_norms(n: np.ndarray, ref: np.ndarray) -> dict:
 
 
 # -- running ---------------------------------------------------------------------------
-def run(case: str, overrides: list[str], out: Path):
-    """Run a case in this process; returns (fields dataset, summary)."""
+def run(case: str, overrides: list[str], out: Path, name: str):
+    """Run a case in this process into ``out/runs/name``; returns (fields dataset,
+    summary, configuration)."""
     from taichi_ice.config import load_case
     from taichi_ice.simulation import Simulation
     cfg = load_case(CASES / case, ["output.pictures=false", *overrides])
-    sim = Simulation(cfg, out)
+    sim = Simulation(cfg, out / "runs" / name)
     ds = sim.run()
     return ds.load(), sim.summary, cfg
 
@@ -110,7 +111,7 @@ def slotted_cylinder(quick: bool, out: Path, res: dict, figs: dict) -> None:
     fields = {}
     worst = 0.0
     for name, extra in methods.items():
-        ds, s, cfg = run("slotted_cylinder.toml", over + extra, out / f"slotted_{_slug(name)}")
+        ds, s, cfg = run("slotted_cylinder.toml", over + extra, out, f"slotted_{_slug(name)}")
         dx = cfg["grid"]["dx"]
         n = ds["concentration"].values
         exact = _exact_cylinder(cfg)
@@ -154,8 +155,8 @@ def patch(quick: bool, out: Path, res: dict, figs: dict) -> None:
     for label, extra in (("dynamic", []), ("kinematic", kin)):
         worst = 0.0
         for name, m in METHODS.items():
-            ds, s, cfg = run("patch_drift.toml", over + extra + m,
-                             out / f"patch_{label}_{_slug(name)}")
+            ds, s, cfg = run("patch_drift.toml", over + extra + m, out,
+                             f"patch_{label}_{_slug(name)}")
             dx, dy = cfg["grid"]["dx"], cfg["grid"]["dy"]
             n = ds["concentration"].values
             top = cfg["ice"]["concentration"]
@@ -186,7 +187,7 @@ def box(quick: bool, out: Path, res: dict, figs: dict) -> None:
     worst = 0.0
     keep = {}
     for name in ("particles", "van Leer"):
-        ds, s, cfg = run("box_hunke2001.toml", over + METHODS[name], out / f"box_{_slug(name)}")
+        ds, s, cfg = run("box_hunke2001.toml", over + METHODS[name], out, f"box_{_slug(name)}")
         last = ds.isel(time=-1)
         speed = np.hypot(last["u"].values, last["v"].values)
         ice = last["concentration"].values > 0.01
@@ -240,7 +241,7 @@ def ridging(quick: bool, out: Path, res: dict, figs: dict) -> None:
     for case, names in (("ridging.toml", ("particles", "upwind", "van Leer")),
                         ("ridging_225.toml", ("particles",))):
         for name in names:
-            ds, s, cfg = run(case, METHODS[name], out / f"{case[:-5]}_{_slug(name)}")
+            ds, s, cfg = run(case, METHODS[name], out, f"{case[:-5]}_{_slug(name)}")
             met = ridge_metrics(ds, cfg)
             res[f"{case[:-5]}.{name}"] = met
             if case == "ridging.toml":
@@ -256,8 +257,8 @@ def vulkan(quick: bool, out: Path, res: dict, figs: dict) -> None:
     import xarray as xr
     worst = 0.0
     for name in ("particles", "van Leer"):
-        ref = out / f"slotted_{_slug(name)}"
-        again = out / f"vulkan_slotted_{_slug(name)}"
+        ref = out / "runs" / f"slotted_{_slug(name)}"
+        again = out / "runs" / f"vulkan_slotted_{_slug(name)}"
         cmd = [sys.executable, "-m", "taichi_ice", "run", str(CASES / "slotted_cylinder.toml"),
                "--arch", "vulkan", "--fp", "f64", "--quiet", "--out", str(again),
                "--set", "output.pictures=false"]
@@ -326,14 +327,9 @@ def _width_figure(path: Path, curves: dict):
         ax.plot(dist, width, styles[name], color="C0" if label == "dynamic" else "C1",
                 label=f"{name}, {label}", ms=4)
     ax.axhline(2.0, color="grey", lw=0.8, ls=":")
-    ax.set_xlabel("distance travelled (km)")
-    ax.set_ylabel("edge width, 10-90 % (cells)")
-    ax.legend(fontsize=8)
-    ax.set_title("drifting patch: edge width against distance", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _line_figure(plt, fig, ax, path, "distance travelled (km)",
+                        "edge width, 10-90 % (cells)",
+                        "drifting patch: edge width against distance")
 
 
 def _profile_figure(path: Path, profiles: dict):
@@ -341,10 +337,15 @@ def _profile_figure(path: Path, profiles: dict):
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for name, (x, h) in profiles.items():
         ax.plot(x / 1e3, h, "k-" if name == "Eq. (21)" else ".-", label=name, ms=4)
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("width-averaged mean thickness (m)")
+    return _line_figure(plt, fig, ax, path, "x (km)", "width-averaged mean thickness (m)",
+                        "Test 1 after 20 h against Eq. (21)")
+
+
+def _line_figure(plt, fig, ax, path: Path, xlabel: str, ylabel: str, title: str):
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.legend(fontsize=8)
-    ax.set_title("Test 1 after 20 h against Eq. (21)", fontsize=10)
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -382,8 +383,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-vulkan", action="store_true", help="skip the cpu-vs-vulkan runs")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    runs = out / "runs"
-    runs.mkdir(parents=True, exist_ok=True)
+    (out / "runs").mkdir(parents=True, exist_ok=True)     # the run directories (not kept)
     from taichi_ice import backend
     backend.init(args.arch, "f64" if args.arch == "cpu" else None)
     res, figs, took = {}, {}, {}
@@ -394,7 +394,7 @@ def main(argv=None) -> int:
         steps.append(vulkan)
     for step in steps:
         t0 = time.perf_counter()
-        step(args.quick, runs, res, figs)
+        step(args.quick, out, res, figs)
         took[step.__name__] = time.perf_counter() - t0
         print(f"{step.__name__}: {took[step.__name__]:.1f} s", flush=True)
     flat = flatten(res)
