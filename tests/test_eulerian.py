@@ -30,7 +30,10 @@ def ridge_box(**physics):
 @pytest.mark.parametrize("scheme", ["upwind", "van_leer"])
 def test_eulerian_ridging_conserves_volume_and_caps_concentration(arch, fp_tol, scheme):
     """Ice piled against a wall: the volume stays to round-off (walls carry no flux), N
-    never exceeds N_max, and the volume the cap takes from N goes into h_i = h / N."""
+    never exceeds N_max, and the volume the cap takes from N goes into h_i = h / N.
+    (Upwind on cpu only: test_advection runs its kernel on every backend.)"""
+    if arch != "cpu" and scheme == "upwind":
+        pytest.skip("the upwind kernel runs on this backend in test_advection.py")
     cfg = ridge_box(**EULER, eulerian_scheme=scheme, max_concentration=0.95)
     m = Model(cfg)
     g = m.grid

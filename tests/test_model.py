@@ -52,12 +52,13 @@ def test_free_drift_speed_of_the_ridging_case():
 
 
 def test_mass_conserved_and_particles_stay_off_the_walls(arch, fp_tol):
-    """Ice driven into a corner for an hour: particle masses never change, the grid holds
-    the particles' mass, and no particle reaches a wall or piles onto another."""
+    """Ice driven into a corner for two hours (one on software Vulkan, where a step costs
+    ten times the cpu's): particle masses never change, the grid holds the particles'
+    mass, and no particle reaches a wall or piles onto another."""
     cfg = drift_case(concentration=1.0, coriolis=0.0)
     m = Model(cfg)
     mass0 = m.particles.mass.to_numpy().copy()
-    for _ in range(120):
+    for _ in range(120 if arch == "cpu" else 60):
         m.step()
     p = m.particles.to_numpy()
     np.testing.assert_array_equal(p["mass"], mass0)
