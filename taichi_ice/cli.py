@@ -182,5 +182,17 @@ def main(argv: list[str] | None = None) -> int:
         return _fail("interrupted", 130)
 
 
+def entry() -> None:
+    """The ``taichi-ice`` command.  A failed command leaves at once after its one line:
+    Taichi's exit handler would write its offline kernel cache, and when other runs
+    write theirs at the same moment it prints a lock warning after the error."""
+    code = main()
+    if code:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

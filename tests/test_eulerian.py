@@ -28,12 +28,12 @@ def ridge_box(**physics):
 
 
 @pytest.mark.parametrize("scheme", ["upwind", "van_leer"])
-def test_eulerian_ridging_conserves_volume_and_caps_concentration(arch, fp_tol, scheme):
+def test_eulerian_ridging_conserves_volume_and_caps_concentration(cpu_arch, scheme):
     """Ice piled against a wall: the volume stays to round-off (walls carry no flux), N
     never exceeds N_max, and the volume the cap takes from N goes into h_i = h / N.
-    (Upwind on cpu only: test_advection runs its kernel on every backend.)"""
-    if arch != "cpu" and scheme == "upwind":
-        pytest.skip("the upwind kernel runs on this backend in test_advection.py")
+    (On the cpu: 200 steps cost minutes on lavapipe; the next test runs the same kernels
+    on every backend.)"""
+    fp_tol = 1e-15
     cfg = ridge_box(**EULER, eulerian_scheme=scheme, max_concentration=0.95)
     m = Model(cfg)
     g = m.grid
@@ -51,6 +51,35 @@ def test_eulerian_ridging_conserves_volume_and_caps_concentration(arch, fp_tol, 
     np.testing.assert_allclose(hi[n > 1e-9], (h / np.where(n > 1e-9, n, 1))[n > 1e-9],
                                rtol=1e-6)
     assert m.launches == 200 * 2 * (2 + 2 * 5)     # grid_begin, transport, 2 x (nu + 4 sweeps)
+
+
+def test_issue6_kernels_on_every_backend(arch, fp_tol):
+    """The Eulerian step (both schemes), Hunke's wind and gyre, the prescribed rotation
+    and the midpoint drift, a few steps each on a small box: volume and mass conserved,
+    N within [0, N_max], everything finite.  (The cpu runs these kernels in the tests
+    around this one and in test_validate.py.)"""
+    if arch == "cpu":
+        pytest.skip("covered on the cpu by the other tests of this file and test_validate")
+    base = {"domain": {"length_x": 64000.0, "length_y": 64000.0}, "grid": {"dx": 8000.0},
+            "time": {"dt": 1800.0, "duration": 7200.0},
+            "ice": {"pattern": "ramp_x", "thickness": 1.0},
+            "wind": {"kind": "hunke2001"}, "current": {"kind": "gyre", "speed": 0.1},
+            "physics": {"strength": "hibler", "coriolis": 1.46e-4}}
+    for over in (['physics.transport="eulerian"', 'physics.eulerian_scheme="van_leer"'],
+                 ['physics.transport="eulerian"'],
+                 ['physics.dynamics="prescribed"', 'particles.drift="midpoint"',
+                  'ice.pattern="slotted_cylinder"', "ice.size=30000.0"]):
+        m = Model(load_case(base, over))
+        mass0 = m.particle_mass()
+        for _ in range(4):
+            m.step()
+        n = m.grid.concentration.to_numpy()
+        assert np.isfinite(n).all() and n.min() >= -fp_tol and n.max() <= 1 + fp_tol
+        assert np.isfinite(m.grid.u.to_numpy()).all()
+        assert abs(m.particle_mass() - mass0) <= 100 * fp_tol * mass0, over
+        if m.particles is not None:
+            p = m.particles.to_numpy(("x", "y"))
+            assert np.isfinite(p["x"]).all() and np.isfinite(p["y"]).all()
 
 
 def test_prescribed_rotation_is_solid_body_on_the_c_grid(cpu_arch):

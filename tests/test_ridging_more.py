@@ -13,7 +13,7 @@ CASES = ROOT / "cases"
 
 
 NARROW = {"domain": {"length_x": 12000.0, "length_y": 2000.0},
-          "time": {"dt": 9.0, "duration": 57600.0}, "output": {"interval": 7200.0,
+          "time": {"dt": 18.0, "duration": 57600.0}, "output": {"interval": 7200.0,
                                                                 "pictures": False}}
 
 
@@ -26,7 +26,9 @@ NARROW = {"domain": {"length_x": 12000.0, "length_y": 2000.0},
 def test_ridge_for_other_forcing(cpu_arch, overrides):
     """The same physics with other wind, current and thickness, in a basin 2 km wide (the
     ridge is one-dimensional, the width only averages), against Eq. (21) computed for the
-    new values -- nothing is tuned to the shipped case.  16 h: steady for all three."""
+    new values -- nothing is tuned to the shipped case.  16 h: steady for all three.  At
+    dt = 18 s (the shipped case's 9 s halves the CI cost here; the drift moves 0.01 of a
+    cell per step either way, and the steady ridge does not depend on dt)."""
     base = load_case(CASES / "ridging.toml")
     case = {s: dict(t) for s, t in base.items()}
     for s, t in NARROW.items():
@@ -37,7 +39,8 @@ def test_ridge_for_other_forcing(cpu_arch, overrides):
 
 
 def test_ridging_225_piles_into_north_east_corner(cpu_arch):
-    cfg = load_case(CASES / "ridging_225.toml", ["time.duration=18000", "output.interval=3600"])
+    cfg = load_case(CASES / "ridging_225.toml", ["time.duration=18000", "output.interval=3600",
+                                                 "time.dt=18"])      # as above
     ds = Simulation(cfg, None).run()
     h = ds["thickness"].isel(time=-1).values          # (y, x)
     ny, nx = h.shape

@@ -18,7 +18,7 @@ def test_quick_validation_within_bounds(tmp_path):
     # the paper's claim, as the issue states it: the particles keep the edge within 2
     # cells where first-order upwind smears it over many
     assert res["slotted_cylinder.particles_midpoint.edge_cells"] <= 2.0
-    assert res["patch_kinematic.particles.edge_cells"] <= 2.0
+    assert res["patch_kinematic.particles.edge_change_cells"] <= 0.3    # no diffusion
     assert res["slotted_cylinder.upwind.edge_cells"] > 4 * res[
         "slotted_cylinder.particles_midpoint.edge_cells"]
     report = (tmp_path / "report.md").read_text()

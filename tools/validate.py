@@ -50,7 +50,10 @@ BOUNDS = {
     "slotted_cylinder.van Leer.edge_cells": (3.0, math.inf),
     "slotted_cylinder.upwind.l1": (0.6, math.inf),
     "slotted_cylinder.mass_error": (0.0, 1e-9),
-    "patch_kinematic.particles.edge_cells": (0.0, 2.0),
+    # the particles' edge seen on the grid is the P2G kernel's: 1.65-2.2 cells for an
+    # unchanged square, with the square's offset against the cells (2.04 at the start)
+    "patch_kinematic.particles.edge_cells": (0.0, 2.2),
+    "patch_kinematic.particles.edge_change_cells": (-0.5, 0.3),
     "patch_kinematic.upwind.edge_cells": (4.0, math.inf),
     "patch_dynamic.upwind.edge_growth_cells": (2.0, math.inf),  # after the first output
     "patch_dynamic.particles_over_upwind_growth": (-0.1, 0.3),
@@ -109,6 +112,8 @@ def slotted_cylinder(quick: bool, out: Path, res: dict, figs: dict) -> None:
     over = []                       # cheap already: the cost is compiling the kernels
     methods = {"particles": [], "particles_midpoint": ['particles.drift="midpoint"'],
                "upwind": METHODS["upwind"], "van Leer": METHODS["van Leer"]}
+    if quick:                   # CI: every run costs its kernels' compilation
+        del methods["particles"]
     fields = {}
     worst = 0.0
     for name, extra in methods.items():
@@ -128,11 +133,11 @@ def slotted_cylinder(quick: bool, out: Path, res: dict, figs: dict) -> None:
         fields["start" if "particles" in name else "start (grid)"] = n[0]
     res["slotted_cylinder.mass_error"] = worst
     res["slotted_cylinder.exact_edge_cells"] = edge_width(exact, dx, dx)
+    titles = {"particles": "particles, Eq. 16 drift",
+              "particles_midpoint": "particles, midpoint drift"}
     figs["slotted_cylinder"] = _panel_figure(
         out / "slotted_cylinder.png", cfg,
-        [("exact (cell averages)", exact), ("particles, Eq. 16 drift", fields["particles"]),
-         ("particles, midpoint drift", fields["particles_midpoint"]),
-         ("upwind", fields["upwind"]), ("van Leer", fields["van Leer"])],
+        [("exact (cell averages)", exact)] + [(titles.get(k, k), fields[k]) for k in methods],
         "concentration after one revolution (12 days)", "concentration")
 
 
@@ -155,9 +160,11 @@ def patch(quick: bool, out: Path, res: dict, figs: dict) -> None:
     kin = ['physics.dynamics="prescribed"', 'prescribed.kind="uniform"',
            f"prescribed.speed={speed!r}", "prescribed.direction=90.0"]
     curves, finals = {}, {}
+    names = ("particles", "upwind") if quick else tuple(METHODS)
     for label, extra in (("dynamic", []), ("kinematic", kin)):
         worst = 0.0
-        for name, m in METHODS.items():
+        for name in names:
+            m = METHODS[name]
             ds, s, cfg = run("patch_drift.toml", over + extra + m, out,
                              f"patch_{label}_{_slug(name)}")
             dx, dy = cfg["grid"]["dx"], cfg["grid"]["dy"]
@@ -172,6 +179,7 @@ def patch(quick: bool, out: Path, res: dict, figs: dict) -> None:
             res[f"patch_{label}.{name}"] = {
                 "edge_cells": float(width[-1]), "edge_cells_start": float(width[0]),
                 "edge_growth_cells": float(width[-1] - width[1]),
+                "edge_change_cells": float(width[-1] - width[0]),
                 "distance_km": float(dist[-1]), "max": float(n[-1].max() / top)}
             worst = max(worst, _mass_error(s))
         res[f"patch_{label}.mass_error"] = worst
@@ -182,7 +190,7 @@ def patch(quick: bool, out: Path, res: dict, figs: dict) -> None:
     figs["patch_fields"] = _panel_figure(
         out / "patch_drift.png", cfg,
         [(f"{name}, {label}", finals[(label, name)]) for label in ("dynamic", "kinematic")
-         for name in METHODS], "concentration after the drift", "concentration", rows=2,
+         for name in names], "concentration after the drift", "concentration", rows=2,
         zoom=True)
 
 
@@ -227,8 +235,8 @@ def free_drift_case(quick: bool, out: Path, res: dict, figs: dict) -> None:
             "wind": {"speed": 12.0, "direction": 240.0},
             "current": {"speed": 0.1, "direction": 20.0},
             "physics": {"coriolis": 1.46e-4}}
-    for name in ("particles", "upwind"):
-        cfg = load_case(base, METHODS[name])
+    for name in ("upwind",) if quick else ("particles", "upwind"):   # (tests/test_model.py
+        cfg = load_case(base, METHODS[name])                     # has the particles')
         m = Model(cfg)
         for _ in range(60):
             m.step()
@@ -480,11 +488,11 @@ def write_report(path: Path, res: dict, flat: dict, bad: list, args, took: dict)
                   f"{g('box.particles_vs_van_leer.thickness_l1')}; largest relative mass "
                   f"change {g('box.mass_error')}.", "", "![box](box_hunke2001.png)", "",
                   REPORT_TEXT["box"], ""]
-    if "free_drift.particles" in res:
+    if "free_drift.upwind" in res:
         lines += ["## Free drift", "", "Loose ice (N = 0.6, 0.5 m) under a 12 m/s wind, a "
                   "0.1 m/s current and f = 1.46e-4 1/s for 1 h, against the analytic drag "
                   "balance (`taichi_ice.analytic.free_drift`, "
-                  f"{g('free_drift.particles.analytic_speed', '.4f')} m/s): largest speed "
+                  f"{g('free_drift.upwind.analytic_speed', '.4f')} m/s): largest speed "
                   f"error in the basin's centre, particles {g('free_drift.particles.speed_error')}"
                   f" m/s, Eulerian {g('free_drift.upwind.speed_error')} m/s.", ""]
     if "ridging.particles" in res:
