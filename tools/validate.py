@@ -549,7 +549,7 @@ REPORT_TEXT = {
         "Kinematic: the particles' edge stays at the width of the P2G kernel all the way, "
         "while the upwind edge grows like the square root of the distance (the numerical "
         "diffusion U dx (1 - c)/2) and van Leer's more slowly.  Dynamic: compact ice in "
-        "open water spreads under its own pressure gradient in the first day (the "
+        "open water spreads under its own pressure gradient early in the drift (the "
         "rarefaction of the VP model: the N^15 strength pushes the edge outward until N "
         "has dropped to about 0.8), with either transport, before the first output; the "
         "spreading goes on slowly after that as N keeps falling.  From the first output "
