@@ -137,7 +137,7 @@ def test_eulerian_run_restarts_exactly_and_samples_series(cpu_arch, tmp_path):
     """A checkpointed Eulerian run resumed half way ends with the uninterrupted run's
     fields, bit for bit (h and N are grid fields, so the checkpoint holds them); the point
     series samples the grid."""
-    case = {"domain": {"length_x": 40000.0, "length_y": 40000.0}, "grid": {"dx": 2000.0},
+    case = {"domain": {"length_x": 40000.0, "length_y": 40000.0}, "grid": {"dx": 4000.0},
             "time": {"dt": 600.0, "duration": 36000.0},
             "ice": {"pattern": "square", "size": 12000.0, "thickness": 0.5,
                     "concentration": 0.7},

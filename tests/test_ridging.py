@@ -36,8 +36,11 @@ def _check_ridge(ds, cfg, l2_max=0.05):
 
 
 def test_ridging_case_matches_eq21(cpu_arch, tmp_path):
-    """The case file as shipped, 20 h: the width-averaged thickness on Eq. (21)."""
-    cfg = load_case(CASES / "ridging.toml", ["output.pictures=false"])
+    """The case file as shipped, 20 h, at twice its time step (18 s; the drift moves 0.01
+    of a cell per step either way, and CI's budget is the run's 8000 steps):
+    the width-averaged thickness on Eq. (21).  tools/validate.py runs it exactly as
+    shipped (validation/report.md)."""
+    cfg = load_case(CASES / "ridging.toml", ["output.pictures=false", "time.dt=18"])
     sim = Simulation(cfg, tmp_path / "run")
     ds = sim.run()
     met = _check_ridge(ds, cfg)

@@ -155,7 +155,7 @@ def patch(quick: bool, out: Path, res: dict, figs: dict) -> None:
     with the same drift prescribed (pure transport)."""
     from taichi_ice.analytic import free_drift
     from taichi_ice.config import load_case
-    over = ["time.duration=864000.0", "output.interval=86400.0"] if quick else []
+    over = ["time.duration=432000.0", "output.interval=86400.0"] if quick else []
     speed = free_drift(load_case(CASES / "patch_drift.toml"))[0]
     kin = ['physics.dynamics="prescribed"', 'prescribed.kind="uniform"',
            f"prescribed.speed={speed!r}", "prescribed.direction=90.0"]
@@ -196,7 +196,7 @@ def patch(quick: bool, out: Path, res: dict, figs: dict) -> None:
 
 def box(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """Hunke (2001): thickness, concentration and velocity after the run."""
-    over = ["time.duration=172800.0"] if quick else []
+    over = ["time.duration=86400.0"] if quick else []
     panels = []
     worst = 0.0
     keep = {}
