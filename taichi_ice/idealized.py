@@ -55,8 +55,7 @@ def cell_fraction(cfg: dict, nx: int, ny: int, dx: float, dy: float, sub: int = 
 def gyre_current(cfg: dict, g) -> tuple[np.ndarray, np.ndarray]:
     """Hunke (2001) ocean: u = s (2y/Ly - 1), v = -s (2x/Lx - 1) on the C-grid faces."""
     s = cfg["current"]["speed"]
-    yc = (np.arange(g.ny) + 0.5) * g.dy
-    xc = (np.arange(g.nx) + 0.5) * g.dx
+    xc, yc = g.x_centres(), g.y_centres()
     u = np.broadcast_to(s * (2.0 * yc / g.length_y - 1.0), (g.nx + 1, g.ny))
     v = np.broadcast_to((-s * (2.0 * xc / g.length_x - 1.0))[:, None], (g.nx, g.ny + 1))
     return np.ascontiguousarray(u), np.ascontiguousarray(v)
@@ -80,7 +79,7 @@ def prescribed_velocity(cfg: dict, g) -> tuple[np.ndarray, np.ndarray]:
     walls and coasts.  Rotation: solid body about the domain centre with angular velocity
     2 pi / prescribed.period."""
     pr = cfg["prescribed"]
-    yc, xc = (np.arange(g.ny) + 0.5) * g.dy, (np.arange(g.nx) + 0.5) * g.dx
+    xc, yc = g.x_centres(), g.y_centres()
     if pr["kind"] == "uniform":
         rad = math.radians(pr["direction"])
         u = np.full((g.nx + 1, g.ny), pr["speed"] * math.sin(rad))
