@@ -1,5 +1,6 @@
 """Command line: ``taichi-ice run CASE.toml [--out DIR] [--arch A] [--set KEY=VALUE]...``,
-``taichi-ice run --resume RUN_DIR`` and ``taichi-ice render RUN_DIR``.
+``taichi-ice run --resume RUN_DIR``, ``taichi-ice render RUN_DIR`` and ``taichi-ice
+ensemble CASE.toml [--members N] [--scheduler ADDRESS] [--workers N] [--out DIR]``.
 
 Every user error (bad case, bad option, unavailable backend) is one line on stderr and
 exit code 2, checked before any output directory is created; a run that goes non-finite
@@ -50,6 +51,30 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a case key, value as TOML "
                                                "(e.g. --set wind.speed=20)")
+    ens = sub.add_parser("ensemble", help="run an ensemble or parameter sweep of a case "
+                                          "on a Dask cluster ([ensemble] table)")
+    ens.add_argument("case", help="case file (TOML) with an [ensemble] table")
+    ens.add_argument("--ensemble", dest="ensemble_file", metavar="FILE",
+                     help="read the [ensemble] table from FILE instead of the case file")
+    ens.add_argument("--members", type=int, help="number of members (replaces "
+                                                 "ensemble.members)")
+    ens.add_argument("--scheduler", metavar="ADDRESS",
+                     help="a running dask.distributed scheduler (e.g. tcp://10.0.0.5:8786); "
+                          "default: a LocalCluster of --workers processes on this machine")
+    ens.add_argument("--workers", type=int, help="LocalCluster worker processes (default: "
+                                                 "one per GPU with --arch cuda, else 2 or the "
+                                                 "cores, whichever is fewer)")
+    ens.add_argument("--threads", type=int, help="CPU threads of each worker's Taichi "
+                                                 "(default: the cores shared out)")
+    ens.add_argument("--arch", default="cpu", choices=ARCHS, help="Taichi backend of the "
+                                                                  "workers")
+    ens.add_argument("--fp", choices=FP, help="float precision (default: f64 on cpu, f32 "
+                                              "on GPU backends)")
+    ens.add_argument("--out", help="ensemble directory (default: runs/<case name>_ensemble/)")
+    ens.add_argument("--dashboard", default=":8787", metavar="ADDRESS",
+                     help="LocalCluster dashboard address (default :8787; 'none': no "
+                          "dashboard)")
+    ens.add_argument("--quiet", action="store_true", help="no progress bar")
     ren = sub.add_parser("render", help="draw the pictures of a finished run again")
     ren.add_argument("run_dir", help="run directory holding fields.nc")
     ren.add_argument("--arch", default="cpu", choices=ARCHS,
@@ -141,6 +166,43 @@ def _finish(sim, out: Path) -> int:
     return 0
 
 
+def _cmd_ensemble(args) -> int:
+    from .ensemble import load_ensemble, run_ensemble
+    for name in ("members", "workers", "threads"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            return _fail(f"--{name} {value}: allowed: an integer >= 1")
+    if args.scheduler is not None and args.workers is not None:
+        return _fail("--workers starts a LocalCluster; allowed: --workers or --scheduler, "
+                     "not both")
+    try:
+        ens = load_ensemble(args.case, args.ensemble_file, args.members)
+        cfg = load_case(args.case)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    out = Path(args.out) if args.out else Path("runs") / f"{cfg['case']['name']}_ensemble"
+    dashboard = None if args.dashboard.lower() == "none" else args.dashboard
+    try:
+        res = run_ensemble(ens, out, scheduler=args.scheduler, workers=args.workers,
+                           arch=args.arch, fp=args.fp, threads=args.threads,
+                           progress=not args.quiet, dashboard=dashboard)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    except OSError as exc:
+        return _fail(f"{out}: cannot write the ensemble's files ({exc.strerror or exc})",
+                     EXIT_RUNTIME)
+    done = len(res.records) - len(res.failed)
+    for r in res.failed:
+        over = ", ".join(f"{k}={v!r}" for k, v in (r.get("overrides") or {}).items())
+        print(f"taichi-ice: member {ens.label(r['index'])} failed ({over}): {r.get('error')}",
+              file=sys.stderr)
+    skipped = sum(1 for r in res.records if r.get("skipped"))
+    print(f"{cfg['case']['name']}: {done} of {len(res.records)} members done"
+          + (f" ({skipped} from an earlier run)" if skipped else "")
+          + (f", {len(res.failed)} failed" if res.failed else "") + f" -> {out}")
+    return EXIT_RUNTIME if res.failed else 0
+
+
 def _cmd_render(args) -> int:
     import xarray as xr
 
@@ -177,7 +239,8 @@ def _cmd_render(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": _cmd_run, "render": _cmd_render}[args.command](args)
+        return {"run": _cmd_run, "render": _cmd_render,
+                "ensemble": _cmd_ensemble}[args.command](args)
     except KeyboardInterrupt:
         return _fail("interrupted", 130)
 

@@ -153,6 +153,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "file": Key(str, "", doc="wind from a file (path relative to the case file): a CSV "
                                  "series time, speed, direction (uniform in space) or a NetCDF "
                                  "u, v on (time, y, x) or (time, lat, lon)"),
+        "scale": Key(float, 1.0, "1", lo=0.0, hi=10.0,
+                     doc="factor on the wind of any kind or file (ensembles: an uncertain "
+                         "wind strength)"),
+        "perturbation": Key(str, "", doc="a CSV wind series in the wind.file format (time, "
+                                         "speed, direction; uniform in space) added to the "
+                                         "scaled wind at every step (path relative to the case "
+                                         "file); the ensemble's ar1() writes one per member"),
     },
     "current": {
         "kind": Key(str, "uniform", choices=("uniform", "gyre"),
@@ -395,10 +402,11 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
 
     cfg: dict[str, dict[str, Any]] = {s: {k: v.default for k, v in keys.items()}
                                       for s, keys in SCHEMA.items()}
+    raw.pop("ensemble", None)       # the ensemble command's table (taichi_ice.ensemble)
     for section, table in raw.items():
         if section not in SCHEMA:
             raise ConfigError(f"{src}: unknown section '[{section}]'; allowed: "
-                              + ", ".join(SCHEMA))
+                              + ", ".join(SCHEMA) + ", ensemble")
         if not isinstance(table, dict):
             raise ConfigError(f"{src}: '{section}' must be a table ([{section}])")
         for name, value in table.items():
@@ -440,8 +448,8 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
     return cfg
 
 
-FILE_KEYS = (("wind", "file"), ("current", "file"), ("ice", "file"), ("ocean", "bathymetry"),
-             ("tide", "file"))
+FILE_KEYS = (("wind", "file"), ("wind", "perturbation"), ("current", "file"), ("ice", "file"),
+             ("ocean", "bathymetry"), ("tide", "file"))
 EARTH_RADIUS = 6371000.0   # m, the sphere of the lonlat metric
 EDGES = ("west", "east", "south", "north")
 

@@ -128,6 +128,15 @@ def _worst_particle(g: ti.template(), p: ti.template(), dt: float, out: ti.templ
 
 
 @ti.kernel
+def _scale_add_wind(g: ti.template(), s: float, du: float, dv: float):
+    """wind = s wind + (du, dv): wind.scale and wind.perturbation on a varying wind."""
+    for i, j in g.wind_u:
+        g.wind_u[i, j] = s * g.wind_u[i, j] + du
+    for i, j in g.wind_v:
+        g.wind_v[i, j] = s * g.wind_v[i, j] + dv
+
+
+@ti.kernel
 def _uniform_wind(g: ti.template(), wu: float, wv: float):
     # a field's own fill() re-materialises a kernel per call (~40 ms here)
     for i, j in g.wind_u:
@@ -199,7 +208,8 @@ class Model:
         if cfg["tide"]["enabled"]:
             from . import tide
             self.tide = tide.build(cfg, self.geography if kind == "lonlat" else None)
-        self.wind = self.wind_file = self.current_file = None
+        self.wind = self.wind_file = self.current_file = self.wind_perturbation = None
+        self.wind_scale, self.hunke_wind = 1.0, False
         if self.ice_enabled:                  # wind and current act on the ice only
             self._forcing_files(cfg)
         self.particles = None
@@ -275,7 +285,10 @@ class Model:
     def _forcing_files(self, cfg: dict) -> None:
         """Uniform forcing from the case keys, then the forcing objects of the run."""
         from . import forcing
-        self.set_uniform_forcing(*wind_vector(cfg["wind"]["speed"], cfg["wind"]["direction"]),
+        self.wind_scale = cfg["wind"]["scale"]
+        self.wind_base = wind_vector(cfg["wind"]["speed"] * self.wind_scale,
+                                     cfg["wind"]["direction"])
+        self.set_uniform_forcing(*self.wind_base,
                                  *current_vector(cfg["current"]["speed"],
                                                  cfg["current"]["direction"]))
         if cfg["wind"]["kind"] == "arctic":
@@ -304,6 +317,10 @@ class Model:
                 obj.prepare("u", ux, uy, "u")
                 obj.prepare("v", vx, vy, "v")
             setattr(self, name, obj)
+        self.wind_perturbation = None
+        if cfg["wind"]["perturbation"]:
+            self.wind_perturbation = forcing.read_wind_csv(
+                cfg["wind"]["perturbation"], "wind.perturbation", self.start, duration)
 
     def _file_points(self, x, y):
         """Plane points of the kernels (1-D axes, meshed [i, j]) in the input files'
@@ -344,12 +361,22 @@ class Model:
             self._launch(self.wind.fill, g, g.x_origin, g.y_origin, cx, cy)
         if self.hunke_wind:
             self._launch(idealized.hunke_wind, g, t)
+        s = self.wind_scale
+        du, dv = self.wind_perturbation.at(t) if self.wind_perturbation is not None else (0, 0)
         if self.wind_file is not None:
             if hasattr(self.wind_file, "prepare"):
                 g.wind_u.from_numpy(self.wind_file.at(t, "u"))
                 g.wind_v.from_numpy(self.wind_file.at(t, "v"))
             else:
-                self._launch(_uniform_wind, g, *self.wind_file.at(t))
+                wu, wv = self.wind_file.at(t)
+                self._launch(_uniform_wind, g, s * wu + du, s * wv + dv)
+                s, du, dv = 1.0, 0.0, 0.0            # done
+        elif self.wind is None and not self.hunke_wind:     # the uniform case wind
+            if self.wind_perturbation is not None:
+                self._launch(_uniform_wind, g, self.wind_base[0] + du, self.wind_base[1] + dv)
+            s, du, dv = 1.0, 0.0, 0.0                # (wind.scale is in wind_base)
+        if s != 1.0 or du != 0.0 or dv != 0.0:
+            self._launch(_scale_add_wind, g, s, du, dv)
         if self.current_file is not None:
             g.current_u.from_numpy(self.current_file.at(t, "u"))
             g.current_v.from_numpy(self.current_file.at(t, "v"))
