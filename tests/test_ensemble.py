@@ -186,7 +186,47 @@ def _alone(case, overrides, out):
                           out=out)
 
 
-def test_four_members_on_two_workers_match_runs_alone(tmp_path):
+@pytest.fixture
+def own_taichi():
+    """Tests that reset Taichi give the backend back as they found it (the session's
+    ``arch`` fixture keeps its backend)."""
+    state = backend.current()
+    yield
+    backend.reset()
+    if state:
+        backend.init(state["arch"], state["fp"], state.get("threads"))
+
+
+def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_taichi):
+    """A member's directory with a checkpoint of the same configuration and no
+    member.json (a worker died in it): the member resumes there and ends bit for bit
+    with the member run straight through."""
+    from taichi_ice.config import load_case
+    from taichi_ice.ensemble import run_member
+    from taichi_ice.simulation import Simulation
+    case = _case(tmp_path, "")
+    over = {"wind.speed": 12.0, "output.checkpoint_interval": 600.0}
+    job = {"case": str(case), "arch": "cpu", "fp": "f64", "pictures": False, "index": 0,
+           "overrides": over}
+    straight = run_member(dict(job, out=str(tmp_path / "straight")))
+    assert straight["status"] == "done" and not straight["restarted"]
+    backend.init("cpu")
+    half = Simulation(load_case(case, dict(over, **{"output.pictures": False})),
+                      tmp_path / "killed")
+    half.n_steps = 10                  # stops at step 10 (an output time), checkpointed
+    half.run()
+    backend.reset()
+    rec = run_member(dict(job, out=str(tmp_path / "killed")))
+    assert rec["status"] == "done" and rec["restarted"]
+    assert rec["resumed_from"] == "restart_000000010.nc"      # the end of the half run
+    with xr.open_dataset(tmp_path / "straight" / "fields.nc") as a, \
+            xr.open_dataset(tmp_path / "killed" / "fields.nc") as b:
+        assert a.sizes["time"] == b.sizes["time"] == 4
+        for v in ("thickness", "concentration", "u", "v"):
+            assert np.array_equal(a[v].values, b[v].values), v
+
+
+def test_four_members_on_two_workers_match_runs_alone(tmp_path, own_taichi):
     case = _case(tmp_path)
     out = tmp_path / "ens"
     r = _cli("ensemble", case, "--workers", 2, "--out", out, "--dashboard", "none")
@@ -206,18 +246,15 @@ def test_four_members_on_two_workers_match_runs_alone(tmp_path):
     pids = {json.loads((out / "members" / f"{i:03d}" / "member.json").read_text())["pid"]
             for i in range(4)}
     assert len(pids) == 2                               # both workers ran members
-    try:
-        for m in ms:                                    # bit for bit, every member
-            over = dict(m.overrides)
-            over["wind.perturbation"] = str(out / "perturbations" / over["wind.perturbation"])
-            alone = _alone(case, over, tmp_path / f"alone{m.index}")
-            for v in ("thickness", "concentration", "u", "v", "ice_thickness"):
-                assert np.array_equal(ds[v].sel(member=m.index).values, alone[v].values), v
-            with xr.open_dataset(tmp_path / f"alone{m.index}" / "series_P.nc") as s:
-                assert np.array_equal(ds["series_thickness"].sel(member=m.index, station="P")
-                                      .values, s["thickness"].values)
-    finally:
-        backend.reset()
+    for m in ms:                                    # bit for bit, every member
+        over = dict(m.overrides)
+        over["wind.perturbation"] = str(out / "perturbations" / over["wind.perturbation"])
+        alone = _alone(case, over, tmp_path / f"alone{m.index}")
+        for v in ("thickness", "concentration", "u", "v", "ice_thickness"):
+            assert np.array_equal(ds[v].sel(member=m.index).values, alone[v].values), v
+        with xr.open_dataset(tmp_path / f"alone{m.index}" / "series_P.nc") as s:
+            assert np.array_equal(ds["series_thickness"].sel(member=m.index, station="P")
+                                  .values, s["thickness"].values)
     assert not np.array_equal(ds["thickness"].sel(member=0), ds["thickness"].sel(member=2))
     with xr.open_dataset(out / "statistics.nc") as st:  # against numpy over the members
         h = ds["thickness"].values
@@ -307,3 +344,42 @@ def test_killed_worker_and_failed_members(tmp_path):
     with xr.open_dataset(out / "statistics.nc") as st:
         assert st.attrs["ensemble_members"] == 2
         assert np.allclose(st["thickness_mean"].values, h[[0, 2]].mean(0), rtol=1e-13)
+
+
+# ----------------------------------------------------------------------- perturbed wind
+
+def test_wind_scale_and_perturbation_on_every_wind(arch, tmp_path):
+    """wind = wind.scale x the case's wind + the wind.perturbation series (linear in time,
+    at the middle of the coming step), for the uniform wind (set once, so the perturbation
+    must not accumulate over steps) and for the analytic Hunke wind (a kernel fills it:
+    the scale-and-add kernel of model.py)."""
+    from taichi_ice.config import load_case
+    from taichi_ice.model import Model, wind_vector
+    path = tmp_path / "pert.csv"
+    times = np.array([0.0, 600.0, 1200.0])
+    du, dv = np.array([1.0, -2.0, 0.5]), np.array([0.0, 3.0, -1.0])
+    write_wind_series(path, times, du, dv, "test")
+    small = {"domain": {"length_x": 8000.0, "length_y": 8000.0}, "grid": {"dx": 2000.0},
+             "time": {"dt": 200.0, "duration": 1200.0}}
+    base = {**small, "wind": {"speed": 8.0, "direction": 200.0}}
+    pert = {**small, "wind": {"speed": 8.0, "direction": 200.0, "scale": 0.75,
+                              "perturbation": str(path)}}
+    m0, m = Model(load_case(base)), Model(load_case(pert))
+    u0, v0 = wind_vector(8.0, 200.0)
+    for step in range(4):               # the wind of the step taken last (or the first)
+        t = (max(step, 1) - 0.5) * 200.0
+        eu, ev = np.interp(t, times, du), np.interp(t, times, dv)
+        np.testing.assert_allclose(m.grid.wind_u.to_numpy(), 0.75 * u0 + eu, rtol=1e-6)
+        np.testing.assert_allclose(m.grid.wind_v.to_numpy(), 0.75 * v0 + ev, rtol=1e-6)
+        np.testing.assert_allclose(m0.grid.wind_u.to_numpy(), u0, rtol=1e-6)
+        m.step()
+        m0.step()
+    hunke = {**small, "wind": {"kind": "hunke2001"}}
+    h0 = Model(load_case(hunke))
+    h = Model(load_case({**hunke, "wind": {"kind": "hunke2001", "scale": 0.5,
+                                           "perturbation": str(path)}}))
+    eu, ev = np.interp(100.0, times, du), np.interp(100.0, times, dv)
+    np.testing.assert_allclose(h.grid.wind_u.to_numpy(), 0.5 * h0.grid.wind_u.to_numpy() + eu,
+                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(h.grid.wind_v.to_numpy(), 0.5 * h0.grid.wind_v.to_numpy() + ev,
+                               rtol=1e-6, atol=1e-6)
