@@ -21,7 +21,8 @@ PLACES = [("Greenland interior", -40.0, 72.0, 1), ("North Pole", 0.0, 90.0, 0),
 @pytest.fixture(scope="module")
 def day_run(tmp_path_factory, cpu_module):
     out = tmp_path_factory.mktemp("arctic")
-    cfg = load_case(CASE, ["grid.dx=25000", "time.duration=86400", "output.interval=43200",
+    cfg = load_case(CASE, ["grid.dx=25000", "particles.per_cell=2", "time.duration=86400",
+                           "output.interval=43200",
                            "output.particle_interval=43200", "output.series=NP@0,0",
                            "output.series_interval=3600"])
     sim = Simulation(cfg, out)
