@@ -274,7 +274,7 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
             raise EnsembleError(f"{src}: {where} = {n} with a sweep of {sweep} combinations; "
                                 f"allowed: a multiple of {sweep}")
     return Ensemble(case.resolve(), src, copy.deepcopy(table), seed, perts, explicit, n,
-                    pictures, tuple(float(q) for q in pct))
+                    pictures, tuple(sorted({float(q) for q in pct})))
 
 
 # --------------------------------------------------------------------------- members

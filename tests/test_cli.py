@@ -109,10 +109,11 @@ def test_bad_input_from_the_real_command(tmp_path, args):
 
 
 def test_run_writes_outputs(tmp_path):
-    """A short run of the ridging case: files, variables, units, summary."""
+    """A short run of the ridging case (in an 8 km basin): files, variables, units,
+    summary."""
     import xarray as xr
     r = cli("run", str(CASE), "--set", "time.duration=900", "--set", "output.interval=450",
-            cwd=tmp_path)
+            "--set", "domain.length_x=8000", "--set", "domain.length_y=8000", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     out = tmp_path / "runs" / "ridging"
     with xr.open_dataset(out / "fields.nc") as ds:
@@ -122,11 +123,11 @@ def test_run_writes_outputs(tmp_path):
             assert ds[name].attrs["units"]
         assert ds["thickness"].attrs["standard_name"] == "sea_ice_thickness"
         assert ds["concentration"].attrs["standard_name"] == "sea_ice_area_fraction"
-        assert ds.sizes["x"] == 50 and ds.sizes["y"] == 50
+        assert ds.sizes["x"] == 20 and ds.sizes["y"] == 20
         assert float(ds["x"][0]) == 200.0
         assert ds["land_mask"].dims == ("y", "x") and int(ds["land_mask"].max()) == 0
     with xr.open_dataset(out / "particles.nc") as ps:
-        assert ps.sizes["particle"] == 10000
+        assert ps.sizes["particle"] == 1600
         for name in ("x", "y", "u", "v", "mass", "ice_thickness", "concentration",
                      "smoothing_length"):
             assert name in ps

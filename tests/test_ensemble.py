@@ -191,6 +191,7 @@ def own_taichi():
     """Tests that reset Taichi give the backend back as they found it (the session's
     ``arch`` fixture keeps its backend)."""
     state = backend.current()
+    backend.reset()
     yield
     backend.reset()
     if state:
@@ -209,7 +210,7 @@ def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_ta
     job = {"case": str(case), "arch": "cpu", "fp": "f64", "pictures": False, "index": 0,
            "overrides": over}
     straight = run_member(dict(job, out=str(tmp_path / "straight")))
-    assert straight["status"] == "done" and not straight["restarted"]
+    assert straight["status"] == "done" and not straight["restarted"], straight.get("error")
     backend.init("cpu")
     half = Simulation(load_case(case, dict(over, **{"output.pictures": False})),
                       tmp_path / "killed")
@@ -217,7 +218,7 @@ def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_ta
     half.run()
     backend.reset()
     rec = run_member(dict(job, out=str(tmp_path / "killed")))
-    assert rec["status"] == "done" and rec["restarted"]
+    assert rec["status"] == "done" and rec["restarted"], rec.get("error")
     assert rec["resumed_from"] == "restart_000000010.nc"      # the end of the half run
     with xr.open_dataset(tmp_path / "straight" / "fields.nc") as a, \
             xr.open_dataset(tmp_path / "killed" / "fields.nc") as b:
