@@ -367,6 +367,19 @@ def _parse_override(item: str) -> tuple[str, str, Any]:
     return section, name, value
 
 
+def read_toml(path: Path, what: str) -> dict:
+    """The tables of a TOML file; a missing, unreadable or malformed file is one line."""
+    src = str(path)
+    if not Path(path).is_file():
+        raise ConfigError(f"{src}: {what} not found")
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{src}: malformed TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{src}: cannot read: {exc}") from None
+
+
 def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None,
               check_files: bool = True) -> dict:
     """Read and check a case.
@@ -391,14 +404,7 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
         path = Path(case)
         src, stem = str(path), path.stem
         base = path.resolve().parent
-        if not path.is_file():
-            raise ConfigError(f"{src}: case file not found")
-        try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{src}: malformed TOML: {exc}") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{src}: cannot read: {exc}") from None
+        raw = read_toml(path, "case file")
 
     cfg: dict[str, dict[str, Any]] = {s: {k: v.default for k, v in keys.items()}
                                       for s, keys in SCHEMA.items()}

@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import SCHEMA, ConfigError, Key, _check_value, load_case, tomllib
+from .config import SCHEMA, ConfigError, Key, _check_value, load_case, read_toml
 
 MARKER = ".taichi_ice_ensemble"
 MAX_MEMBERS = 100000
@@ -197,15 +197,7 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
     case = Path(case)
     load_case(case)                               # a bad case fails before anything else
     src = str(ensemble_file if ensemble_file is not None else case)
-    path = Path(src)
-    if not path.is_file():
-        raise EnsembleError(f"{src}: ensemble file not found")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise EnsembleError(f"{src}: malformed TOML: {exc}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise EnsembleError(f"{src}: cannot read: {exc}") from None
+    raw = read_toml(Path(src), "ensemble file")
     if ensemble_file is not None:
         extra = sorted(set(raw) - {"ensemble"})
         if extra:
@@ -467,7 +459,6 @@ def write_part(store: str, index: int, run_dir: str, times: list, series_times: 
     """Write member ``index``'s fields (and point series) into its region of the
     combined Zarr store (a Dask task, on any worker that sees ``run_dir``); None, or why
     the member cannot join."""
-    import xarray as xr
     try:
         part = _member_dataset(Path(run_dir), stations)
     except (OSError, ValueError, KeyError) as exc:

@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
@@ -17,7 +16,7 @@ import xarray as xr
 from conftest import ROOT
 from taichi_ice import backend
 from taichi_ice.config import ConfigError
-from taichi_ice.ensemble import (EnsembleError, ar1_series, load_ensemble, members_of,
+from taichi_ice.ensemble import (ar1_series, load_ensemble, members_of,
                                  write_wind_series)
 from taichi_ice.forcing import read_wind_csv
 
