@@ -605,8 +605,8 @@ def run_ensemble(ens: Ensemble, out: str | Path, scheduler: str | None = None,
             load_case(ens.case, m.overrides)
         except ConfigError as exc:
             m.error = str(exc)
-            records[m.index] = {"index": m.index, "overrides": m.overrides, "status": "failed",
-                                "error": m.error}
+            records[m.index] = {"index": m.index, "overrides": _comparable(m),
+                                "status": "failed", "error": m.error}
             continue
         prev = _previous(d)
         if prev is not None and prev.get("status") == "done":
@@ -639,6 +639,8 @@ def run_ensemble(ens: Ensemble, out: str | Path, scheduler: str | None = None,
             echo(f"dask dashboard: {link}")
         job0 = {"case": str(ens.case), "arch": arch, "fp": fp, "threads": threads,
                 "gpus": gpus, "pictures": ens.pictures}
+        if todo and not client.scheduler_info().get("workers"):
+            echo(f"waiting for workers to join the scheduler at {client.scheduler.address}")
         if todo:                                 # an unusable backend: one line, not N
             why = client.submit(probe_backend, job0, pure=False).result()
             if why:
@@ -652,6 +654,9 @@ def run_ensemble(ens: Ensemble, out: str | Path, scheduler: str | None = None,
                                   retries=retries)] = m.index
         _follow(client, futures, records, {m.index: ens.label(m.index) for m in members},
                 progress and sys.stderr.isatty(), echo)
+        for m in members:                       # a task lost with its worker: no record
+            if not records[m.index].get("overrides"):
+                records[m.index]["overrides"] = _comparable(m)
         _save_index(out, ens, members, records)
         store = stats = None
         pics: list = []
