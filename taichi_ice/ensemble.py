@@ -238,8 +238,8 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
                 _key(src, f"ensemble.member[{k}]", dotted)
             explicit.append(flat)
         n = len(explicit)
-        given = table.get("members", members)
-        if members is not None or "members" in table:
+        given = members if members is not None else table.get("members")
+        if given is not None:
             _int(src, "members", given, 1, MAX_MEMBERS)
             if given != n:
                 raise EnsembleError(f"{src}: {given} members asked for but "

@@ -86,6 +86,11 @@ def test_draws_depend_on_seed_and_index_only(tmp_path):
         got = m.values["_series"]
         assert np.array_equal(got[1], du) and np.array_equal(got[2], dv)
         assert m.overrides["wind.perturbation"] == f"{m.index:03d}_wind.csv"
+    one = _case(tmp_path, "[ensemble]\nmembers = 1\n[[ensemble.member]]\n\"wind.speed\" = 1.0\n",
+                "one.toml")
+    assert load_ensemble(one).n_members == 1
+    with pytest.raises(ConfigError, match="3 members asked for"):      # --members wins
+        load_ensemble(one, members=3)
     more = members_of(load_ensemble(_case(tmp_path), members=8))
     assert [m.overrides for m in more[:4]] == [m.overrides for m in ms]
     assert len({m.overrides["physics.drag_air"] for m in more}) == 8
