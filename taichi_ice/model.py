@@ -317,7 +317,6 @@ class Model:
                 obj.prepare("u", ux, uy, "u")
                 obj.prepare("v", vx, vy, "v")
             setattr(self, name, obj)
-        self.wind_perturbation = None
         if cfg["wind"]["perturbation"]:
             self.wind_perturbation = forcing.read_wind_csv(
                 cfg["wind"]["perturbation"], "wind.perturbation", self.start, duration)
@@ -361,21 +360,22 @@ class Model:
             self._launch(self.wind.fill, g, g.x_origin, g.y_origin, cx, cy)
         if self.hunke_wind:
             self._launch(idealized.hunke_wind, g, t)
+        # wind = wind.scale x the wind + wind.perturbation: set whole where the wind is
+        # one vector (a CSV series; the case keys, scaled once at the start, re-set only
+        # when a perturbation varies), scaled and shifted where a kernel or file filled it
         s = self.wind_scale
         du, dv = self.wind_perturbation.at(t) if self.wind_perturbation is not None else (0, 0)
-        if self.wind_file is not None:
-            if hasattr(self.wind_file, "prepare"):
-                g.wind_u.from_numpy(self.wind_file.at(t, "u"))
-                g.wind_v.from_numpy(self.wind_file.at(t, "v"))
-            else:
-                wu, wv = self.wind_file.at(t)
-                self._launch(_uniform_wind, g, s * wu + du, s * wv + dv)
-                s, du, dv = 1.0, 0.0, 0.0            # done
-        elif self.wind is None and not self.hunke_wind:     # the uniform case wind
+        gridded = hasattr(self.wind_file, "prepare")        # a NetCDF (not a CSV series)
+        if gridded:
+            g.wind_u.from_numpy(self.wind_file.at(t, "u"))
+            g.wind_v.from_numpy(self.wind_file.at(t, "v"))
+        if self.wind_file is not None and not gridded:
+            wu, wv = self.wind_file.at(t)
+            self._launch(_uniform_wind, g, s * wu + du, s * wv + dv)
+        elif self.wind is None and not self.hunke_wind and not gridded:
             if self.wind_perturbation is not None:
                 self._launch(_uniform_wind, g, self.wind_base[0] + du, self.wind_base[1] + dv)
-            s, du, dv = 1.0, 0.0, 0.0                # (wind.scale is in wind_base)
-        if s != 1.0 or du != 0.0 or dv != 0.0:
+        elif s != 1.0 or du != 0.0 or dv != 0.0:
             self._launch(_scale_add_wind, g, s, du, dv)
         if self.current_file is not None:
             g.current_u.from_numpy(self.current_file.at(t, "u"))
