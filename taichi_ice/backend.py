@@ -89,6 +89,16 @@ def reset() -> None:
         _state.clear()
 
 
+def restart() -> dict:
+    """Reset Taichi and initialise it again with the same settings.  Every field made so
+    far becomes invalid; the fields made next get the ids a new process's would, so a
+    model built again finds its kernels in the offline cache instead of compiling them
+    for new fields (a small case: 13 s a run without, 5 s with)."""
+    state = require()
+    reset()
+    return init(state["arch"], state["fp"], state.get("threads"))
+
+
 def available(arch: str) -> bool:
     """Whether Taichi can start ``arch`` here (probes by initialising it; resets after)."""
     reset()

@@ -93,23 +93,14 @@ def error_norms(n: np.ndarray, ref: np.ndarray) -> dict:
 def run(case: str, overrides: list[str], out: Path, name: str):
     """Run a case in this process into ``out/runs/name``; returns (fields dataset,
     summary, configuration)."""
+    from taichi_ice import backend
     from taichi_ice.config import load_case
     from taichi_ice.simulation import Simulation
     cfg = load_case(CASES / case, ["output.pictures=false", *overrides])
-    _fresh_taichi()
+    backend.restart()               # the kernels from the offline cache, not compiled anew
     sim = Simulation(cfg, out / "runs" / name)
     ds = sim.run()
     return ds.load(), sim.summary, cfg
-
-
-def _fresh_taichi() -> None:
-    """Reset Taichi (same backend) before a run: the run's fields then get the ids a new
-    process's would, and its kernels come from the offline cache instead of being
-    compiled again for new fields (a small case: 13 s a run without, 5 s with)."""
-    from taichi_ice import backend
-    state = backend.current()
-    backend.reset()
-    backend.init(state["arch"], state["fp"], state.get("threads"))
 
 
 def _mass_error(summary: dict) -> float:
@@ -237,6 +228,7 @@ def box(quick: bool, out: Path, res: dict, figs: dict) -> None:
 
 def free_drift_case(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """Loose ice under wind, current and Coriolis against the analytic drag balance."""
+    from taichi_ice import backend
     from taichi_ice.analytic import free_drift
     from taichi_ice.config import load_case
     from taichi_ice.model import Model
@@ -248,7 +240,7 @@ def free_drift_case(quick: bool, out: Path, res: dict, figs: dict) -> None:
             "physics": {"coriolis": 1.46e-4}}
     for name in ("upwind",) if quick else ("particles", "upwind"):   # (tests/test_model.py
         cfg = load_case(base, METHODS[name])                     # has the particles')
-        _fresh_taichi()
+        backend.restart()
         m = Model(cfg)
         for _ in range(60):
             m.step()
