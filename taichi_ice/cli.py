@@ -177,10 +177,10 @@ def _cmd_ensemble(args) -> int:
                      "not both")
     try:
         ens = load_ensemble(args.case, args.ensemble_file, args.members)
-        cfg = load_case(args.case)
     except ConfigError as exc:
         return _fail(str(exc))
-    out = Path(args.out) if args.out else Path("runs") / f"{cfg['case']['name']}_ensemble"
+    name = ens.base["case"]["name"]
+    out = Path(args.out) if args.out else Path("runs") / f"{name}_ensemble"
     dashboard = None if args.dashboard.lower() == "none" else args.dashboard
     try:
         res = run_ensemble(ens, out, scheduler=args.scheduler, workers=args.workers,
@@ -197,7 +197,7 @@ def _cmd_ensemble(args) -> int:
         print(f"taichi-ice: member {ens.label(r['index'])} failed ({over}): {r.get('error')}",
               file=sys.stderr)
     skipped = sum(1 for r in res.records if r.get("skipped"))
-    print(f"{cfg['case']['name']}: {done} of {len(res.records)} members done"
+    print(f"{name}: {done} of {len(res.records)} members done"
           + (f" ({skipped} from an earlier run)" if skipped else "")
           + (f", {len(res.failed)} failed" if res.failed else "") + f" -> {out}")
     return EXIT_RUNTIME if res.failed else 0

@@ -81,12 +81,12 @@ class Member:
     index: int
     overrides: dict                     # "section.key" -> value (as given to load_case)
     values: dict = field(default_factory=dict)   # perturbed key -> value, for coordinates
-    error: str | None = None            # found on the driver (a bad perturbed value)
 
 
 @dataclass
 class Ensemble:
     case: Path                          # the case file (absolute)
+    base: dict                          # the case's configuration, checked
     source: str                         # where the [ensemble] table came from
     table: dict                         # the table as read
     seed: int
@@ -195,7 +195,7 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
     ``members`` (``--members``) replaces ``ensemble.members``.  The case itself is
     checked too (:func:`taichi_ice.config.load_case`)."""
     case = Path(case)
-    load_case(case)                               # a bad case fails before anything else
+    base = load_case(case)                        # a bad case fails before anything else
     src = str(ensemble_file if ensemble_file is not None else case)
     raw = read_toml(Path(src), "ensemble file")
     if ensemble_file is not None:
@@ -265,7 +265,7 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
         if n % sweep:
             raise EnsembleError(f"{src}: {where} = {n} with a sweep of {sweep} combinations; "
                                 f"allowed: a multiple of {sweep}")
-    return Ensemble(case.resolve(), src, copy.deepcopy(table), seed, perts, explicit, n,
+    return Ensemble(case.resolve(), base, src, copy.deepcopy(table), seed, perts, explicit, n,
                     pictures, tuple(sorted({float(q) for q in pct})))
 
 
@@ -299,47 +299,50 @@ def write_wind_series(path: Path, times, du, dv, comment: str) -> None:
     os.replace(tmp, path)
 
 
-def members_of(ens: Ensemble, out: Path | None = None) -> list[Member]:
-    """Every member's overrides, drawn; with ``out``, the ar1 series are written to
-    ``out/perturbations/`` (the member's ``wind.perturbation`` names that file)."""
-    base = load_case(ens.case)
-    duration = base["time"]["duration"]
-    result = []
+def members_of(ens: Ensemble) -> list[Member]:
+    """Every member's overrides, drawn.  An ar1 perturbation's override is the name of
+    its file (``NNN_wind.csv``; :func:`write_perturbations` writes it), its series is in
+    ``values["_series"]``."""
     if ens.explicit is not None:
-        for i, over in enumerate(ens.explicit):
-            result.append(Member(i, dict(over), dict(over)))
-        return result
+        return [Member(i, dict(over), dict(over)) for i, over in enumerate(ens.explicit)]
+    duration = ens.base["time"]["duration"]
     lists = [p for p in ens.perturbations if p.kind == "list"]
     combos = list(itertools.product(*[p.params for p in lists])) or [()]
+    result = []
     for i in range(ens.n_members):
         rng = np.random.default_rng([ens.seed, i])
         combo = dict(zip((p.key for p in lists), combos[i % len(combos)]))
         over, values = {}, {}
         for p in ens.perturbations:
             if p.kind == "list":
-                value = combo[p.key]
+                values[p.key] = over[p.key] = combo[p.key]
             elif p.kind == "normal":
-                value = float(rng.normal(*p.params))
+                values[p.key] = over[p.key] = float(rng.normal(*p.params))
             elif p.kind == "uniform":
-                value = float(rng.uniform(*p.params))
+                values[p.key] = over[p.key] = float(rng.uniform(*p.params))
             else:                                   # ar1: a file per member
                 t, du, dv = ar1_series(rng, *p.params, duration)
                 values["wind_perturbation_rms"] = float(np.sqrt(np.mean(du ** 2 + dv ** 2)))
                 values["_series"] = (t, du, dv)
-                value = f"{ens.label(i)}_wind.csv"
-                if out is not None:
-                    path = out / "perturbations" / value
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    write_wind_series(path, t, du, dv, f"wind perturbation of member {i}: "
-                                      f"ar1(sd = {p.params[0]:g} m/s, correlation time = "
-                                      f"{p.params[1]:g} s), seed {ens.seed}")
-                    value = str(path.resolve())
-                over[p.key] = value
-                continue
-            over[p.key] = value
-            values[p.key] = value
+                values["_ar1"] = p.params
+                over[p.key] = f"{ens.label(i)}_wind.csv"
         result.append(Member(i, over, values))
     return result
+
+
+def write_perturbations(ens: Ensemble, members: list, out: Path) -> None:
+    """Write the members' ar1 series to ``out/perturbations/`` and point their
+    ``wind.perturbation`` there (an absolute path: workers read it)."""
+    for m in members:
+        if "_series" not in m.values:
+            continue
+        path = out / "perturbations" / m.overrides["wind.perturbation"]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        sd, tau, _ = m.values["_ar1"]
+        write_wind_series(path, *m.values["_series"], f"wind perturbation of member "
+                          f"{m.index}: ar1(sd = {sd:g} m/s, correlation time = {tau:g} s), "
+                          f"seed {ens.seed}")
+        m.overrides["wind.perturbation"] = str(path.resolve())
 
 
 def _one_line(exc: BaseException) -> str:
@@ -441,10 +444,8 @@ def probe_backend(job: dict) -> str | None:
 
 def _release() -> None:
     """Free a member's Taichi fields (``ti.reset``: Taichi frees fields no other way);
-    the next member initialises the same backend again, and its kernels come from the
-    offline cache (the reset writes it).  Measured on the CPU: a second member of a small
-    case took 13 s in the same Taichi session (every kernel recompiled for the new
-    fields) and 5 s after a reset."""
+    the next member initialises the same backend again and finds its kernels in the
+    offline cache, as after :func:`taichi_ice.backend.restart`."""
     from . import backend
     backend.reset()
 
@@ -463,13 +464,11 @@ def write_part(store: str, index: int, run_dir: str, times: list, series_times: 
         part = _member_dataset(Path(run_dir), stations)
     except (OSError, ValueError, KeyError) as exc:
         return f"its output cannot be read ({_one_line(exc)})"
-    if part.sizes["time"] != len(times) or not np.array_equal(
-            _seconds(part["time"]), np.asarray(times, float)):
-        return "its output times differ from the ensemble's"
-    if series_times is not None and (part.sizes.get("series_time") != len(series_times)
-                                     or not np.array_equal(_seconds(part["series_time"]),
-                                                           np.asarray(series_times, float))):
-        return "its point-series times differ from the ensemble's"
+    for dim, ref, what in (("time", times, "output"), ("series_time", series_times,
+                                                       "point-series")):
+        if ref is not None and (part.sizes.get(dim) != len(ref) or not np.array_equal(
+                _seconds(part[dim]), np.asarray(ref, float))):
+            return f"its {what} times differ from the ensemble's"
     keep = [v for v in part.data_vars if "time" in part[v].dims or "series_time" in part[v].dims]
     part = part[keep].drop_vars([c for c in part.coords], errors="ignore")
     part = part.expand_dims(member=1)
@@ -525,15 +524,8 @@ class Result:
 
 
 def check_out_dir(out: Path) -> None:
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise EnsembleError(f"--out {out}: exists and is not a directory")
-    if (out / MARKER).is_file() or not any(out.iterdir()):
-        return
-    raise EnsembleError(f"--out {out}: exists and is not a taichi_ice ensemble directory "
-                        f"(no {MARKER}); allowed: a new or empty directory, or an earlier "
-                        "ensemble's")
+    from .simulation import check_own_dir
+    check_own_dir(out, MARKER, "ensemble")
 
 
 def _same(a, b) -> bool:
@@ -588,7 +580,7 @@ def run_ensemble(ens: Ensemble, out: str | Path, scheduler: str | None = None,
     out = Path(out)
     check_out_dir(out)
     fp = fp or backend.default_fp(arch)
-    members = members_of(ens)                   # draws, before anything is written
+    members = members_of(ens)
     dirs = [out / "members" / ens.label(m.index) for m in members]
     for m, d in zip(members, dirs):             # a different ensemble's members: refuse
         prev = _previous(d)
@@ -598,15 +590,14 @@ def run_ensemble(ens: Ensemble, out: str | Path, scheduler: str | None = None,
                                 "ensemble again, or a new --out")
     out.mkdir(parents=True, exist_ok=True)
     (out / MARKER).write_text("taichi_ice ensemble\n")
-    members = members_of(ens, out)              # the same draws, with their series files
+    write_perturbations(ens, members, out)
     records: dict[int, dict] = {}
     for m, d in zip(members, dirs):
         try:
             load_case(ens.case, m.overrides)
-        except ConfigError as exc:
-            m.error = str(exc)
+        except ConfigError as exc:               # a bad drawn value: the member fails
             records[m.index] = {"index": m.index, "overrides": _comparable(m),
-                                "status": "failed", "error": m.error}
+                                "status": "failed", "error": str(exc)}
             continue
         prev = _previous(d)
         if prev is not None and prev.get("status") == "done":
@@ -748,7 +739,7 @@ def _save_index(out: Path, ens: Ensemble, members: list, records: dict) -> None:
 
 def _coordinates(ens: Ensemble, members: list) -> dict:
     """The perturbed values, one coordinate per key (``section_name``)."""
-    base = load_case(ens.case)
+    base = ens.base
     keys = []
     for m in members:
         for k in m.values:
@@ -779,9 +770,8 @@ def _combine(client, ens: Ensemble, members: list, records: dict, dirs: list, ou
     import dask.array as da
     import xarray as xr
     first = min(i for i in records if records[i]["status"] == "done")
-    cfg = load_case(ens.case)
     from .series import parse_points
-    stations = [p[0] for p in parse_points(cfg["output"]["series"])]
+    stations = [p[0] for p in parse_points(ens.base["output"]["series"])]
     tmpl = _member_dataset(dirs[first], stations)
     n = len(members)
     store = out / "ensemble.zarr"

@@ -32,18 +32,24 @@ def check_run_dir(out: str | Path) -> None:
     """Refuse an output directory that holds something other than a taichi_ice run:
     allowed are a new or empty directory, or one with the run marker (or, from before the
     marker, both ``fields.nc`` and ``summary.json``)."""
+    check_own_dir(out, RUN_MARKER, "run", legacy=("fields.nc", "summary.json"))
+
+
+def check_own_dir(out: str | Path, marker: str, what: str, legacy: tuple = ()) -> None:
+    """Refuse an ``--out`` that is not new, not empty and not marked by ``marker`` (or
+    holding every file of ``legacy``): a typo must not overwrite other work."""
     from .config import ConfigError
     out = Path(out)
     if not out.exists():
         return
     if not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a directory")
-    if (out / RUN_MARKER).is_file() or not any(out.iterdir()):
+    if (out / marker).is_file() or not any(out.iterdir()):
         return
-    if (out / "fields.nc").is_file() and (out / "summary.json").is_file():
+    if legacy and all((out / name).is_file() for name in legacy):
         return
-    raise ConfigError(f"--out {out}: exists and is not a taichi_ice run directory (no "
-                      f"{RUN_MARKER}); allowed: a new or empty directory, or an earlier run's")
+    raise ConfigError(f"--out {out}: exists and is not a taichi_ice {what} directory (no "
+                      f"{marker}); allowed: a new or empty directory, or an earlier {what}'s")
 
 
 def _log(path: Path, text: str) -> None:
