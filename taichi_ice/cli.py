@@ -28,9 +28,25 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"taichi-ice: error: {message}\n")
 
 
+def version_line() -> str:
+    """``taichi_ice X, Taichi Y, Python Z``, read from the installed distributions: Taichi
+    is not imported (that costs a second and prints its banner)."""
+    import platform
+    from importlib import metadata
+
+    from . import __version__
+    try:
+        taichi = metadata.version("taichi")
+    except metadata.PackageNotFoundError:
+        taichi = "not installed"
+    return f"taichi_ice {__version__}, Taichi {taichi}, Python {platform.python_version()}"
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="taichi-ice",
                  description="Sea-ice dynamics with the modified particle-in-cell method.")
+    ap.add_argument("--version", action="version", version=version_line(),
+                    help="print the taichi_ice, Taichi and Python versions and exit")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="run a case file")
     run.add_argument("case", nargs="?", help="case file (TOML); not with --resume")

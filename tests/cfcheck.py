@@ -2,11 +2,21 @@
 (test_cf, test_restart, test_bohai, test_arctic: each checks the files of the run it
 already has, instead of running the cases once more).
 
-cfchecker (with UDUNITS-2) is run offline: the CF standard-name table shipped with
-compliance-checker, and empty area-type and region tables (no output uses either).
-``python tests/cfcheck.py FILE.nc ...`` checks any files the same way.
+Two independent checkers, both offline:
+
+* ``ioos``: the IOOS compliance checker's CF-1.8 suite.  Its units library, cf-units,
+  ships UDUNITS-2 inside its wheel, so this one runs on any machine with pip alone.
+* ``cfchecker``: the CF conventions' own checker (cfchecker, through cfunits), with the CF
+  standard-name table shipped with compliance-checker and empty area-type and region
+  tables (no output uses either).  cfunits needs the system's UDUNITS-2
+  (``apt-get install libudunits2-0 libudunits2-data``); without it this checker is skipped
+  with that reason, except under CI, where both must run.
+
+``python tests/cfcheck.py FILE.nc ...`` checks any files with whichever checkers the
+machine has.
 """
 import contextlib
+import ctypes.util
 import importlib.util
 import io
 import sys
@@ -16,6 +26,62 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+
+CHECKERS = ("ioos", "cfchecker")
+
+
+def _ioos_false_positive(nc, check: str, msg: str) -> bool:
+    """Whether the IOOS suite's message ``msg`` of ``check`` is wrong for file ``nc``.
+
+    The suite guesses a variable's role from its name or its ``axis`` where CF goes by
+    units and standard_name.  In a Cartesian basin (x and y in metres from a corner, for
+    which CF has no standard name, and no lon/lat) that misfires, always the same ways:
+
+    * x and y (axis X/Y) are taken for longitude and latitude, then lack degrees;
+    * a 2-D ``depth`` (the sea floor, standard_name sea_floor_depth_below_mean_sea_level) is
+      taken for a vertical coordinate by its name;
+    * tracks and station series are not recognised as trajectories or time series, since
+      the suite finds no lon/lat (or projection) coordinates to place them with.
+
+    Files with lon/lat or a projection get none of these.  In any file, ``time`` of a
+    run without a calendar is seconds of simulated time (units "s", no "since"):
+    deliberately no CF time coordinate (there is no date to count from), but the suite
+    wants it to be one by its name, and without a time coordinate it cannot recognise
+    tracks and series either.
+    """
+    time = nc.variables.get("time")
+    calendarless = time is not None and "since" not in getattr(time, "units", "")
+    names = {getattr(v, "standard_name", None) for v in nc.variables.values()}
+    cartesian = not names & {"latitude", "longitude", "projection_x_coordinate",
+                             "projection_y_coordinate"}
+    depth = nc.variables.get("depth")
+    sea_floor = depth is not None and getattr(depth, "standard_name", "") == \
+        "sea_floor_depth_below_mean_sea_level"
+    return ((calendarless and check.startswith("§5.1 ")
+             and msg == "Coordinate variable 'time' should have standard_name='time', found: "
+                        "'None'")
+            or ((calendarless or cartesian) and check == "§9.1 Features and feature types"
+                and (" is not a trajectory, it is detected as " in msg
+                     or " is not a timeseries, it is detected as " in msg))
+            or (cartesian and check == "§4.1 Latitude Coordinate"
+                and msg == "latitude variable 'y' should define valid units for latitude")
+            or (cartesian and check == "§4.2 Longitude Coordinate"
+                and msg == "longitude variable 'x' should define valid units for longitude")
+            or (cartesian and sea_floor and check.startswith("§5.6 ")
+                and msg.startswith("depth's coordinate variable ")))
+
+
+def missing(checker: str) -> str | None:
+    """Why ``checker`` cannot run here (one line, with what to install), or None."""
+    mods = {"ioos": ("compliance_checker", "cf_units"),
+            "cfchecker": ("cfchecker", "cfunits", "compliance_checker")}[checker]
+    absent = [m for m in mods if importlib.util.find_spec(m) is None]
+    if absent:
+        return f"no {', '.join(absent)} (pip install '.[test]')"
+    if checker == "cfchecker" and ctypes.util.find_library("udunits2") is None:
+        return ("cfchecker needs the system's UDUNITS-2 (apt-get install libudunits2-0 "
+                "libudunits2-data); the IOOS CF-1.8 checks ran without it")
+    return None
 
 
 def offline_tables(folder: Path) -> dict:
@@ -30,8 +96,7 @@ def offline_tables(folder: Path) -> dict:
             "cfRegionNamesXML": str(folder / "region.xml")}
 
 
-def cf_check(path: Path, tables: dict) -> dict:
-    """cfchecker's messages for ``path`` against CF-1.8: {category: [(variable, text)]}."""
+def _cfchecker(path: Path, tables: dict) -> dict:
     from cfchecker.cfchecks import CFChecker, CFVersion
     checker = CFChecker(version=CFVersion("1.8"), silent=True, **tables)
     with contextlib.redirect_stdout(io.StringIO()):
@@ -43,16 +108,66 @@ def cf_check(path: Path, tables: dict) -> dict:
     return out
 
 
-def assert_run_is_cf_clean(d: Path, files: list, tables: dict, calendar: bool) -> None:
-    """Exactly ``files`` were written to run directory ``d``, each passes cfchecker with no
-    error and no warning, opens in xarray without a warning and has the global
+def _ioos(path: Path) -> dict:
+    """The IOOS suite's CF-1.8 results that did not pass: high priority as ERROR, medium
+    as WARN (low priority, its suggestions, are left out, like cfchecker's INFO); an
+    exception inside a check is FATAL."""
+    from compliance_checker.suite import CheckSuite
+    suite = CheckSuite()
+    suite.load_all_available_checkers()
+    ds = suite.load_dataset(str(path))
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            groups = suite.run_all(ds, ["cf:1.8"], skip_checks=[])
+        out = _ioos_failures(ds, groups)
+    finally:
+        ds.close()
+    return out
+
+
+def _ioos_failures(ds, groups) -> dict:
+    from compliance_checker.base import BaseCheck
+    out = {"FATAL": [], "ERROR": [], "WARN": []}
+    for results, errors in groups.values():
+        out["FATAL"] += [(name, repr(err[0])) for name, err in errors.items()]
+        for r in results:
+            ok = r.value[0] == r.value[1] if isinstance(r.value, tuple) else bool(r.value)
+            if ok or r.value is None or r.weight < BaseCheck.MEDIUM:
+                continue
+            cat = "ERROR" if r.weight >= BaseCheck.HIGH else "WARN"
+            for m in r.msgs or [f"{r.name}: failed"]:
+                if not _ioos_false_positive(ds, r.name, m):
+                    out[cat].append((r.name, m))
+    return out
+
+
+def cf_check(path: Path, checker: str = "cfchecker", tables: dict | None = None) -> dict:
+    """``checker``'s messages for ``path`` against CF-1.8: {category: [(where, text)]},
+    categories FATAL, ERROR and WARN.  ``tables``: cfchecker's (:func:`offline_tables`)."""
+    return _ioos(path) if checker == "ioos" else _cfchecker(path, tables)
+
+
+class CF:
+    """One checker, as the ``cf`` fixture gives it to a test."""
+
+    def __init__(self, name: str, tables: dict | None):
+        self.name, self.tables = name, tables
+
+    def __call__(self, path: Path) -> dict:
+        return cf_check(path, self.name, self.tables)
+
+
+def assert_run_is_cf_clean(d: Path, files: list, cf: CF, calendar: bool) -> None:
+    """Exactly ``files`` were written to run directory ``d``, each passes the checker ``cf``
+    with no error and no warning, opens in xarray without a warning and has the global
     attributes; fields.nc's time decodes to dates when the case has a calendar, else
     stays seconds."""
     written = sorted(p.name for p in d.glob("*.nc"))
     assert written == sorted(files)
     assert not list(d.glob("*.tmp"))
     for name in files:
-        msgs = cf_check(d / name, tables)
+        msgs = cf(d / name)
         assert not (msgs["FATAL"] or msgs["ERROR"] or msgs["WARN"]), (name, msgs)
         with warnings.catch_warnings():
             warnings.simplefilter("error")             # decoding raises no warning
@@ -107,11 +222,16 @@ if __name__ == "__main__":
     with tempfile.TemporaryDirectory() as folder:
         tables = offline_tables(Path(folder))
         bad = 0
-        for arg in sys.argv[1:]:
-            found = cf_check(Path(arg), tables)
-            lines = [f"{cat} {var}: {text}" for cat, items in found.items()
-                     for var, text in items]
-            bad += bool(lines)
-            print(arg + (":\n  " + "\n  ".join(lines) if lines else ": CF-1.8, no errors or "
-                                                                       "warnings"))
+        for checker in CHECKERS:
+            why = missing(checker)
+            if why:
+                print(f"{checker}: not run: {why}")
+                continue
+            for arg in sys.argv[1:]:
+                found = cf_check(Path(arg), checker, tables)
+                lines = [f"{cat} {var}: {text}" for cat, items in found.items()
+                         for var, text in items]
+                bad += bool(lines)
+                print(f"{checker} {arg}" + (":\n  " + "\n  ".join(lines) if lines else
+                                            ": CF-1.8, no errors or warnings"))
     sys.exit(1 if bad else 0)

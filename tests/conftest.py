@@ -87,17 +87,21 @@ def cpu_module():
 
 @pytest.fixture(scope="session")
 def cf_tables(tmp_path_factory):
-    """cfchecker's tables, offline (tests/cfcheck.py); skips without cfchecker -- except
-    under CI, where the CF checks must run."""
-    import importlib.util
-    missing = [m for m in ("cfchecker", "compliance_checker")
-               if importlib.util.find_spec(m) is None]
-    if missing:
-        msg = (f"no {', '.join(missing)} (pip install '.[test]'; UDUNITS-2: apt-get install "
-               "libudunits2-0)")
-        if os.environ.get("CI"):
-            pytest.fail(msg + "; CI must run the CF checks")
-        pytest.skip(msg)
+    """cfchecker's tables, offline (tests/cfcheck.py)."""
     from cfcheck import offline_tables
     return offline_tables(tmp_path_factory.mktemp("cf_tables"))
 
+
+@pytest.fixture(params=["ioos", "cfchecker"])
+def cf(request):
+    """A CF-1.8 checker of NetCDF files (tests/cfcheck.py); a test that takes it runs once
+    with each.  The IOOS suite runs wherever pip does; cfchecker needs the system's
+    UDUNITS-2 and skips with that reason without it -- except under CI, where both run."""
+    from cfcheck import CF, missing
+    why = missing(request.param)
+    if why:
+        if os.environ.get("CI"):
+            pytest.fail(why + "; CI must run both CF checkers")
+        pytest.skip(why)
+    tables = request.getfixturevalue("cf_tables") if request.param == "cfchecker" else None
+    return CF(request.param, tables)

@@ -140,10 +140,10 @@ def test_a_domain_without_ice_is_a_one_line_error(tmp_path, capsys, cpu_arch):
     assert not out.exists()
 
 
-def test_outputs_are_cf_clean(day_run, cf_tables):
+def test_outputs_are_cf_clean(day_run, cf):
     """EPSG:3413 x/y with the crs grid mapping and 2-D lon/lat: CF-1.8 in every file."""
     from cfcheck import assert_run_is_cf_clean, assert_tracks_follow_particles
     cfg, sim, out = day_run
     assert_run_is_cf_clean(out, ["fields.nc", "particles.nc", "tracks.nc", "series_NP.nc"],
-                           cf_tables, calendar=bool(cfg["time"]["start"]))
+                           cf, calendar=bool(cfg["time"]["start"]))
     assert_tracks_follow_particles(out, cfg, sim.model.particles.n)

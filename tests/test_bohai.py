@@ -305,10 +305,10 @@ def test_coupled_ice_tide_run_restarts_exactly(bohai_run, tmp_path):
                 np.testing.assert_array_equal(x[v].values, y[v].values)
 
 
-def test_outputs_are_cf_clean(bohai_run, cf_tables):
+def test_outputs_are_cf_clean(bohai_run, cf):
     """lon/lat axes, dates, eastward/northward components: CF-1.8 in every file."""
     from cfcheck import assert_run_is_cf_clean, assert_tracks_follow_particles
     out, _, sim = bohai_run
     assert_run_is_cf_clean(out, ["fields.nc", "particles.nc", "tracks.nc",
-                                 "series_JZ20-2.nc"], cf_tables, calendar=True)
+                                 "series_JZ20-2.nc"], cf, calendar=True)
     assert_tracks_follow_particles(out, sim.cfg, sim.model.particles.n)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cfcheck import assert_run_is_cf_clean, cf_check
+from cfcheck import assert_run_is_cf_clean
 from conftest import ROOT
 from taichi_ice.config import load_case
 
@@ -34,8 +34,8 @@ def tide_run(tmp_path_factory, cpu_module):
     return d
 
 
-def test_tide_files_are_cf_clean_and_open_in_xarray(tide_run, cf_tables):
-    assert_run_is_cf_clean(tide_run, ["fields.nc"], cf_tables, calendar=False)
+def test_tide_files_are_cf_clean_and_open_in_xarray(tide_run, cf):
+    assert_run_is_cf_clean(tide_run, ["fields.nc"], cf, calendar=False)
 
 
 # --- the writers on their own: a stand-in model (no Taichi), small and quick ---------------
@@ -112,7 +112,7 @@ def test_field_series_rewrites_atomically_and_continues_from_keep_until(tmp_path
     assert FieldSeries(m, path, {}, keep_until=-1.0).times == []
 
 
-def test_track_series_rewrites_atomically_and_continues_from_keep_until(tmp_path, cf_tables):
+def test_track_series_rewrites_atomically_and_continues_from_keep_until(tmp_path, cf):
     from taichi_ice.output import TrackSeries
     m = fake_model(n=30)
     path = tmp_path / "tracks.nc"
@@ -125,7 +125,7 @@ def test_track_series_rewrites_atomically_and_continues_from_keep_until(tmp_path
             assert ds.sizes["obs"] == k + 1 and ds.sizes["trajectory"] == 30
         assert not list(tmp_path.glob("*.tmp"))
     ts.close()
-    msgs = cf_check(path, cf_tables)
+    msgs = cf(path)
     assert not (msgs["FATAL"] or msgs["ERROR"] or msgs["WARN"]), msgs
     ts2 = TrackSeries(m, path, {**attrs, "history": "resumed"}, keep_until=20.0)
     assert ts2.times == [0.0, 10.0, 20.0]
@@ -188,3 +188,29 @@ def test_sigkill_at_any_moment_leaves_whole_files(tmp_path):
         assert counts[0] >= 1, counts               # it was killed while writing
 
 
+
+
+def test_the_checkers_find_what_is_wrong(tmp_path, cf):
+    """Each CF checker flags a file with an unknown standard name and units that are no
+    units, and passes the same file made right: the clean runs above are not a checker
+    that says nothing."""
+    def write(standard_name, units):
+        ds = xr.Dataset(
+            {"thickness": (("lat", "lon"), np.ones((3, 4)),
+                           {"standard_name": standard_name, "units": units})},
+            coords={"lat": ("lat", [60.0, 61.0, 62.0], {"standard_name": "latitude",
+                                                        "units": "degrees_north"}),
+                    "lon": ("lon", [0.0, 1.0, 2.0, 3.0], {"standard_name": "longitude",
+                                                          "units": "degrees_east"})},
+            attrs={"Conventions": "CF-1.8", "title": "t", "history": "h",
+                   "institution": "i", "source": "s", "references": "r", "comment": "c"})
+        path = tmp_path / f"{standard_name}.nc"
+        ds.to_netcdf(path, encoding={"thickness": {"_FillValue": None},
+                                     "lat": {"_FillValue": None},
+                                     "lon": {"_FillValue": None}})
+        return cf(path)
+    good = write("sea_ice_thickness", "m")
+    assert not (good["FATAL"] or good["ERROR"] or good["WARN"]), good
+    bad = write("sea_ice_thicknes", "wibble")
+    found = " ".join(text for cat in ("ERROR", "WARN") for _, text in bad[cat])
+    assert "sea_ice_thicknes" in found and "wibble" in found, bad

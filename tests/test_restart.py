@@ -95,12 +95,12 @@ def test_run_writes_checkpoints_and_keeps_two(full):
         assert ds["time"].values.tolist() == [0.0, 450.0, 900.0, 1350.0, 1800.0]
 
 
-def test_outputs_are_cf_clean(full, cf_tables):
+def test_outputs_are_cf_clean(full, cf):
     """The basin's files (fields, particles, tracks, a point series) follow CF-1.8."""
     from cfcheck import assert_run_is_cf_clean, assert_tracks_follow_particles
     from taichi_ice.config import load_case
     assert_run_is_cf_clean(full, ["fields.nc", "particles.nc", "tracks.nc", "series_P.nc"],
-                           cf_tables, calendar=False)
+                           cf, calendar=False)
     cfg = load_case(CASE, SETTINGS)
     assert_tracks_follow_particles(full, cfg, 6400, downwind_x=True)
 

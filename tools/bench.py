@@ -263,10 +263,28 @@ def compare_deterministic(args) -> dict:
             "deterministic_over_default": med["deterministic"] / med["default"]}
 
 
+def _row(r: dict) -> str:
+    ph = " | ".join(f"{1e3 * r['phases'][k]:.3g}" for k in PHASES)
+    return (f"| {r['particles']:.3g} | {r['grid'][1]}x{r['grid'][0]} | {r['arch']}/{r['fp']} | "
+            f"{r['p2g_mode']} | {r['seconds_per_half_step']:.3g} | "
+            f"{r['particle_half_steps_per_second']:.3g} | "
+            f"{1e9 / r['particle_half_steps_per_second']:.3g} | {ph} | "
+            f"{r['kernel_launches_per_half_step']:.2f} | {r['bytes_per_particle']} | "
+            f"{r['peak_rss_bytes'] / 2**20:.0f} |")
+
+
 def table(args) -> None:
+    """One child process per size; the header first and each row as soon as its size is
+    done (flushed), so a run cut short still leaves the rows it finished.  With
+    ``--budget S`` the sizes share S seconds of wall time: a size that would run past it
+    is stopped and its row says so."""
     gpu = args.arch != "cpu"
     sizes = [float(s) for s in args.sizes.split(",")] if args.sizes else TABLE_N["gpu" if gpu else "cpu"]
-    rows = []
+    end = time.monotonic() + args.budget if args.budget else None
+    print(f"| particles | grid | arch/fp | P2G | s per half-step | particle-half-steps/s | "
+          f"ns per particle | " + " | ".join(f"{k} ms" for k in PHASES) +
+          " | launches | B/particle | peak RSS MB |", flush=True)
+    print("|" + "---|" * (11 + len(PHASES)), flush=True)
     for n in sizes:
         cmd = [sys.executable, os.path.abspath(__file__), "--json", "--particles", str(n),
                "--arch", args.arch, "--steps", str(args.steps), "--warm", str(args.warm),
@@ -274,23 +292,19 @@ def table(args) -> None:
         for opt in ("fp", "threads"):
             if getattr(args, opt):
                 cmd += [f"--{opt}", str(getattr(args, opt))]
-        out = subprocess.run(cmd, capture_output=True, text=True)
-        if out.returncode != 0:
-            print(f"| {n:.0e} | failed: {out.stderr.strip().splitlines()[-1:]} |")
+        left = None if end is None else end - time.monotonic()
+        if left is not None and left < 1.0:
+            print(f"| {n:.0e} | not run: the {args.budget:g} s budget was spent |", flush=True)
             continue
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    print(f"| particles | grid | arch/fp | P2G | s per half-step | particle-half-steps/s | "
-          f"ns per particle | " + " | ".join(f"{k} ms" for k in PHASES) +
-          " | launches | B/particle | peak RSS MB |")
-    print("|" + "---|" * (11 + len(PHASES)))
-    for r in rows:
-        ph = " | ".join(f"{1e3 * r['phases'][k]:.3g}" for k in PHASES)
-        print(f"| {r['particles']:.3g} | {r['grid'][1]}x{r['grid'][0]} | {r['arch']}/{r['fp']} | "
-              f"{r['p2g_mode']} | {r['seconds_per_half_step']:.3g} | "
-              f"{r['particle_half_steps_per_second']:.3g} | "
-              f"{1e9 / r['particle_half_steps_per_second']:.3g} | {ph} | "
-              f"{r['kernel_launches_per_half_step']:.2f} | {r['bytes_per_particle']} | "
-              f"{r['peak_rss_bytes'] / 2**20:.0f} |")
+        try:
+            out = subprocess.run(cmd, capture_output=True, text=True, timeout=left)
+        except subprocess.TimeoutExpired:
+            print(f"| {n:.0e} | stopped at the {args.budget:g} s budget |", flush=True)
+            continue
+        if out.returncode != 0:
+            print(f"| {n:.0e} | failed: {out.stderr.strip().splitlines()[-1:]} |", flush=True)
+            continue
+        print(_row(json.loads(out.stdout.strip().splitlines()[-1])), flush=True)
 
 
 def main() -> None:
@@ -306,6 +320,8 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--table", action="store_true", help="sweep N (--sizes) and print a table")
     ap.add_argument("--sizes", help="comma-separated N for --table")
+    ap.add_argument("--budget", type=float, help="--table: seconds of wall time for all "
+                                                 "the sizes together")
     ap.add_argument("--peers", action="store_true", help="also run the NumPy/Numba baselines")
     ap.add_argument("--compare-p2g", action="store_true",
                     help="time the P2G strategies side by side instead")
