@@ -202,6 +202,7 @@ def own_taichi():
         backend.init(state["arch"], state["fp"], state.get("threads"))
 
 
+@pytest.mark.slow
 def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_taichi):
     """A member's directory with a checkpoint of the same configuration and no
     member.json (a worker died in it): the member resumes there and ends bit for bit
@@ -231,6 +232,7 @@ def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_ta
             assert np.array_equal(a[v].values, b[v].values), v
 
 
+@pytest.mark.slow
 def test_four_members_on_two_workers_match_runs_alone(tmp_path, own_taichi):
     case = _case(tmp_path)
     out = tmp_path / "ens"
@@ -299,6 +301,7 @@ KILL = """
 """
 
 
+@pytest.mark.slow
 def test_killed_worker_and_failed_members(tmp_path):
     """Member 0's worker is killed while it runs (the run has started: its run.log is
     there) and the scheduler runs it again.  Member 1 has an impossible value (found

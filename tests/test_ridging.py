@@ -1,5 +1,6 @@
 """Test 1 of the paper: the steady ridge against Eq. (21) (CPU)."""
 import numpy as np
+import pytest
 
 from taichi_ice.analytic import ridge_length, ridge_profile
 from taichi_ice.config import load_case
@@ -35,6 +36,7 @@ def _check_ridge(ds, cfg, l2_max=0.05):
     return met
 
 
+@pytest.mark.slow
 def test_ridging_case_matches_eq21(cpu_arch, tmp_path):
     """The case file as shipped, 20 h, at four times its time step (36 s; the drift moves
     0.03 of a cell per step either way, and CI's budget is not the run's 8000 steps):

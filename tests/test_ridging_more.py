@@ -38,6 +38,7 @@ def test_ridge_for_other_forcing(cpu_arch, overrides):
     _check_ridge(ds, cfg)
 
 
+@pytest.mark.slow
 def test_ridging_225_piles_into_north_east_corner(cpu_arch):
     cfg = load_case(CASES / "ridging_225.toml", ["time.duration=18000", "output.interval=3600",
                                                  "time.dt=18"])      # as above

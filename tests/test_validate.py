@@ -6,9 +6,12 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from conftest import ROOT
 
 
+@pytest.mark.slow
 def test_quick_validation_within_bounds(tmp_path):
     proc = subprocess.run([sys.executable, str(ROOT / "tools" / "validate.py"), "--quick",
                            "--no-vulkan", "--out", str(tmp_path)],
