@@ -30,3 +30,25 @@ def test_bench_json_and_peers():
         # taichi_ice's polynomial exp has 3e-10 relative error; the sums add a little
         assert r["peers"][lib]["max_rel_diff"] < 1e-8, r["peers"][lib]
         assert r["peers"][lib]["speedup"]["transfer"] > 0
+
+
+def test_gpu_check_keeps_its_budget_and_writes_as_it_goes(tmp_path):
+    """tools/gpu_check.sh, tried on the cpu with a 40 s budget: it ends within the budget
+    (plus the kill grace), the benchmark row comes first and is in the file, the step
+    that ran out of time says it was cut, and the steps after it say they were not run."""
+    import os
+    import time
+    out = tmp_path / "gpu_check.txt"
+    env = dict(os.environ, GPU_CHECK_ARCH="cpu", GPU_CHECK_SIZES="1e4", GPU_CHECK_BUDGET="40")
+    t0 = time.monotonic()
+    proc = subprocess.run(["bash", str(ROOT / "tools" / "gpu_check.sh"), str(out)], env=env,
+                          capture_output=True, text=True, timeout=120)
+    wall = time.monotonic() - t0
+    assert proc.returncode == 0, proc.stderr
+    assert wall < 40 + 15, wall
+    text = out.read_text()
+    assert text.index("## benchmark, cpu f32") < text.index("## kernel tests on cpu")
+    rows = [line for line in text.splitlines() if line.startswith("| 1e+04 |")]
+    assert len(rows) == 1 and "cpu/f32" in rows[0], text
+    assert "(cut at " in text, text
+    assert text.count("(not run: the 40 s budget is spent)") >= 2, text

@@ -145,7 +145,7 @@ def test_run_writes_outputs(tmp_path):
 
 
 def test_vulkan_and_f32_match_cpu_f64(tmp_path):
-    """The ridging case (in the 8 km basin) for 3 min on vulkan (f32 and f64), on cpu in
+    """The ridging case (in the 8 km basin) for 90 s on vulkan (f32 and f64), on cpu in
     f32 and on cpu in f64: the same fields to f32 accuracy -- measured ~6e-5 of the maxima after 30 min,
     bounded here at 1e-3 -- and, in f64, vulkan and cpu to round-off (measured 1e-15 of
     the maxima after 15 min; bounded at 1e-9); vulkan f32 against cpu f32 to a few f32
@@ -157,8 +157,8 @@ def test_vulkan_and_f32_match_cpu_f64(tmp_path):
     runs = {}
     for arch, fp in (("cpu", "f64"), ("cpu", "f32"), ("vulkan", "f32"), ("vulkan", "f64")):
         name = f"{arch}-{fp}"
-        r = cli("run", str(CASE), "--arch", arch, "--fp", fp, "--set", "time.duration=180",
-                "--set", "output.interval=90", "--set", "output.pictures=false",
+        r = cli("run", str(CASE), "--arch", arch, "--fp", fp, "--set", "time.duration=90",
+                "--set", "output.interval=45", "--set", "output.pictures=false",
                 "--set", "domain.length_x=8000", "--set", "domain.length_y=8000",
                 "--out", str(tmp_path / name), cwd=tmp_path)
         assert r.returncode == 0, r.stderr

@@ -62,9 +62,10 @@ step() {
   step 230 "benchmark, $ARCH f32 ($SIZES particles)" \
     python3 tools/bench.py --table --arch $ARCH --fp f32 --sizes $SIZES --steps 5 --warm 5 \
     --budget 220
-  # -o addopts="": one process (the GPU machine has no pytest-xdist)
+  # -o addopts="": one process (the GPU machine has no pytest-xdist); -v: a
+  # line per test as it ends, so a cut run still says which passed
   step 150 "kernel tests on $ARCH" \
-    python3 -m pytest -q -rfEs -o addopts="" -p no:cacheprovider --arch $ARCH \
+    python3 -m pytest -v --tb=short -rfEs -o addopts="" -p no:cacheprovider --arch $ARCH \
     tests/test_kernels.py tests/test_splat.py tests/test_advection.py tests/test_tide.py \
     tests/test_model.py
   step 60 "benchmark, $ARCH f64 at 1e7" \
