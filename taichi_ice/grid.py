@@ -47,6 +47,8 @@ class Grid:
         self.zeta = ti.field(float, cells)               # bulk viscosity x h (kg/s)
         self.eta = ti.field(float, cells)                # shear viscosity x h (kg/s)
         self.divergence = ti.field(float, cells)         # eps_11 + eps_22 (1/s)
+        self.out_divergence = ti.field(float, cells)     # deformation rates for the
+        self.out_shear = ti.field(float, cells)          # output (1/s)
         self.ssh = ti.field(float, cells)                # sea-surface height zeta_s (m)
         self.eta_corner = ti.field(float, (nx + 1, ny + 1))
         # velocity points

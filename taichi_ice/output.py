@@ -39,8 +39,16 @@ FIELD_VARS = {
              {"cell_methods": "area: mean"}),
     "strength": ("N m-1", "ice strength P of Eq. (2) as a stress resultant",
                  "compressive_strength_of_sea_ice"),
+    "divergence": ("s-1", "divergence of the ice velocity e11 + e22",
+                   "divergence_of_sea_ice_velocity"),
+    "shear": ("s-1", "maximum shear strain rate sqrt((e11 - e22)^2 + 4 e12^2), the second "
+                     "invariant of the strain rate",
+              "maximum_over_coordinate_rotation_of_sea_ice_horizontal_shear_strain_rate"),
+    "total_deformation": ("s-1", "total deformation rate sqrt(divergence^2 + shear^2)", ""),
 }
 ICE_FIELDS = tuple(FIELD_VARS)
+# diagnostics stored in single precision (7 digits; halves their share of fields.nc)
+SINGLE = ("strength", "divergence", "shear", "total_deformation")
 OCEAN_VARS = {
     "ssh": ("m", "sea-surface elevation of the tide model",
             "sea_surface_height_above_mean_sea_level"),
@@ -177,6 +185,15 @@ def var_attrs(model, entry: tuple) -> dict:
     return a
 
 
+def deformation(model) -> tuple[np.ndarray, np.ndarray]:
+    """Divergence and maximum shear strain rate at the cell centres (1/s), (nx, ny) each,
+    from the model's current velocities (a kernel: :func:`rheology.deformation_rates`)."""
+    from .kernels import rheology
+    g = model.grid
+    rheology.deformation_rates(g, g.out_divergence, g.out_shear)
+    return g.out_divergence.to_numpy(), g.out_shear.to_numpy()
+
+
 def grid_snapshot(model) -> dict[str, np.ndarray]:
     """The model's cell-centre fields, each (ny, nx) -- y first, as plotted and as
     NetCDF readers expect."""
@@ -192,6 +209,9 @@ def grid_snapshot(model) -> dict[str, np.ndarray]:
             "mass": g.mass.to_numpy(),
             "strength": g.pressure.to_numpy(),
         })
+        div, shear = deformation(model)
+        raw.update({"divergence": div, "shear": shear,
+                    "total_deformation": np.hypot(div, shear)})
     if model.tide is not None:
         uo, vo = model.tide.cell_velocity()
         raw.update({"ssh": model.tide.eta.to_numpy(), "u_ocean": uo, "v_ocean": vo})
@@ -427,7 +447,7 @@ class FieldSeries:
             var[...] = vals
         shape = tuple(len(self.axes[d]) for d in self.dims)
         for name in self.names:
-            var = nc.createVariable(name, "f4" if name == "strength" else "f8",
+            var = nc.createVariable(name, "f4" if name in SINGLE else "f8",
                                     ("time",) + self.dims, zlib=True, complevel=1,
                                     chunksizes=(1,) + shape)
             a = self._var_attrs(FIELD_VARS[name])

@@ -3,7 +3,8 @@
 ``thickness_NNNN.png``: the mean-thickness map with velocity arrows at each output time
 (Fig. 3 of the paper); ``profile.png``: for a ridging case (drag along x, no Coriolis),
 the width-averaged thickness at several times against the analytic ridge of Eq. (21)
-(Fig. 2).  With particle data (in memory or ``particles.nc``): ``particles_thickness.png``
+(Fig. 2); ``shear.png``: the maximum shear strain rate at the last output time, on a
+log scale (linear kinematic features).  With particle data (in memory or ``particles.nc``): ``particles_thickness.png``
 and ``particles_concentration.png``, splatted in Taichi (:mod:`taichi_ice.splat`) at exactly
 the image's pixel size, and ``particles_*_figure.png``, the same picture on axes in km with
 a colour bar.
@@ -78,6 +79,29 @@ def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
     t = float(seconds(ds)[index])
     ax.set_title(f"{title}  t = {t / 3600:.2f} h  (max |v| {np.nanmax(speed):.3f} m/s)")
     save_map(fig, ax, path, xlabel, ylabel, aspect)
+
+
+def shear_map(ds, index: int, path: Path, title: str = "") -> Path:
+    """The maximum shear strain rate (1/s) on a logarithmic scale, where linear kinematic
+    features show first; cells without ice are open water."""
+    x, y, xlabel, ylabel, aspect = map_axes(ds)
+    shear = ds["shear"].isel(time=index).values
+    ice = ds["concentration"].isel(time=index).values > 1e-3
+    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
+    ax.set_facecolor("0.85")
+    vals = np.where(ice & (shear > 0), shear, np.nan)
+    top = float(np.nanmax(vals)) if np.isfinite(vals).any() else 1e-6
+    norm = matplotlib.colors.LogNorm(vmin=top * 1e-3, vmax=top)
+    pc = ax.pcolormesh(x, y, np.clip(vals, top * 1e-3, None), shading="nearest",
+                       cmap="magma", norm=norm)
+    if "land_mask" in ds and int(ds["land_mask"].max()) > 0:
+        land = ds["land_mask"].values
+        ax.pcolormesh(x, y, np.where(land > 0, 1.0, np.nan), shading="nearest",
+                      cmap=matplotlib.colors.ListedColormap([LAND]), vmin=0.0, vmax=1.0)
+    fig.colorbar(pc, ax=ax, label="maximum shear strain rate (1/s); grey: open water")
+    t = float(seconds(ds)[index])
+    ax.set_title(f"{title}  shear, t = {t / 3600:.2f} h")
+    return save_map(fig, ax, path, xlabel, ylabel, aspect)
 
 
 def save_map(fig, ax, path: Path, xlabel: str, ylabel: str, aspect) -> Path:
@@ -200,6 +224,8 @@ def render_run(ds, cfg: dict, out: Path, particles: dict | None = None) -> list[
             p = out / f"thickness_{k:04d}.png"
             thickness_map(ds, k, p, title=name)
             paths.append(p)
+    if "shear" in ds:
+        paths.append(shear_map(ds, ds.sizes["time"] - 1, out / "shear.png", title=name))
     if "ssh" in ds:
         from .tide_figures import tide_pictures
         paths += tide_pictures(ds, cfg, out)

@@ -444,3 +444,33 @@ def test_grid_masks_close_the_basin(arch):
     g.set_mask(mask)
     um, vm = g.umask.to_numpy(), g.vmask.to_numpy()
     assert um[2, 2] == 0 and um[3, 2] == 0 and vm[2, 2] == 0 and vm[2, 3] == 0
+
+
+def test_deformation_rates_of_a_linear_velocity(arch, fp_tol):
+    """U = a x + b y, V = c x + d y: divergence a + d and shear sqrt((a - d)^2 + (b + c)^2)
+    in every cell whose four corners are off the walls (free slip zeroes e12 on a wall);
+    zero in a land cell; the output fields carry them with the total deformation."""
+    from taichi_ice.output import grid_snapshot
+    a, b, c, d = 2e-6, -1e-6, 3e-6, -5e-7
+    m = Model(small_case(ice__thickness=0.5))
+    g = m.grid
+    xf, yc = np.arange(g.nx + 1) * g.dx, (np.arange(g.ny) + 0.5) * g.dy
+    xc, yf = (np.arange(g.nx) + 0.5) * g.dx, np.arange(g.ny + 1) * g.dy
+    g.u.from_numpy(a * xf[:, None] + b * yc[None, :])
+    g.v.from_numpy(c * xc[:, None] + d * yf[None, :])
+    snap = grid_snapshot(m)                                    # (ny, nx)
+    inner = (slice(1, -1), slice(1, -1))
+    scale = math.hypot(a - d, b + c)
+    np.testing.assert_allclose(snap["divergence"][inner], a + d, rtol=0,
+                               atol=1e3 * fp_tol * scale)
+    np.testing.assert_allclose(snap["shear"][inner], scale, rtol=1e3 * fp_tol)
+    np.testing.assert_allclose(snap["total_deformation"],
+                               np.hypot(snap["divergence"], snap["shear"]), rtol=1e-12)
+    # a wall cell: e12 is the mean of two free corners and two zero ones
+    np.testing.assert_allclose(snap["shear"][3, 0], math.hypot(a - d, 0.5 * (b + c)),
+                               rtol=1e3 * fp_tol)
+    mask = np.ones((g.nx, g.ny), np.int32)
+    mask[4, 5] = 0
+    g.set_mask(mask)
+    snap = grid_snapshot(m)
+    assert snap["divergence"][5, 4] == 0.0 and snap["shear"][5, 4] == 0.0

@@ -123,3 +123,24 @@ def viscosities_stage(g: ti.template(), law: ti.template(), phys: ti.template())
 @ti.kernel
 def viscosities(g: ti.template(), law: ti.template(), phys: ti.template()):
     viscosities_stage(g, law, phys)
+
+
+@ti.kernel
+def deformation_rates(g: ti.template(), div: ti.template(), shear: ti.template()):
+    """The ice's deformation rates at the cell centres from the current U, V (1/s), in the
+    same differences as the viscosities: divergence ``e11 + e22`` and the maximum shear
+    strain rate ``sqrt((e11 - e22)^2 + 4 e12^2)`` (the second invariant, as SIMIP's
+    sishevel); zero on land."""
+    ti.loop_config(serialize=g.serial)
+    for i, j in ti.ndrange(g.nx, g.ny):
+        d, s = 0.0, 0.0
+        if g.mask[i, j] == 1:
+            dx = g.dx * g.mx_c[j] if ti.static(g.metric) else g.dx
+            e11 = (g.u[i + 1, j] - g.u[i, j]) / dx
+            e22 = (g.v[i, j + 1] - g.v[i, j]) / g.dy
+            e12 = 0.25 * (corner_shear(g, i, j) + corner_shear(g, i + 1, j)
+                          + corner_shear(g, i, j + 1) + corner_shear(g, i + 1, j + 1))
+            d = e11 + e22
+            s = ti.sqrt((e11 - e22) ** 2 + 4.0 * e12 * e12)
+        div[i, j] = d
+        shear[i, j] = s
