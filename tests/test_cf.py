@@ -65,9 +65,9 @@ def fake_model(nx=12, ny=8, n=30, seed=0):
 
 
 def snap(model, t):
+    from taichi_ice.output import ICE_FIELDS
     nx, ny = len(model.grid.x_centres()), len(model.grid.y_centres())
-    return {k: np.full((ny, nx), t + i) for i, k in enumerate(
-        ("thickness", "ice_thickness", "concentration", "u", "v", "mass", "strength"))}
+    return {k: np.full((ny, nx), t + i) for i, k in enumerate(ICE_FIELDS)}
 
 
 def test_field_series_rewrites_atomically_and_continues_from_keep_until(tmp_path):
