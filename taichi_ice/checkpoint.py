@@ -25,7 +25,8 @@ DIRNAME = "checkpoints"
 KEEP = 2
 # keys that --resume may change: they do not enter the state (time.duration extends a run)
 RESUME_KEYS = (("time", "duration"), ("output", "checkpoint_interval"), ("output", "pictures"),
-               ("solver", "check_interval"), ("solver", "cfl_max"))
+               ("solver", "check_interval"), ("solver", "cfl_max"),
+               ("solver", "stop_unconverged"))
 
 
 class CheckpointError(RuntimeError):
@@ -49,7 +50,7 @@ def _objects(model) -> dict:
 
 
 # Python-side state next to the fields: clocks and counters
-_SCALARS = {"model": ("time", "steps", "launches"), "tide": ("time", "steps")}
+_SCALARS = {"model": ("time", "steps", "launches", "solver_stats"), "tide": ("time", "steps")}
 
 
 def path_for(run_dir: Path, steps: int) -> Path:

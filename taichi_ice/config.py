@@ -288,8 +288,33 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             doc="cross-isobar turning of the surface wind"),
     },
     "solver": {
-        "iterations": Key(int, 2, "", lo=1, hi=200,
-                          doc="red-black line-sweep iterations per half-step"),
+        "method": Key(str, "picard", choices=("picard", "mevp", "aevp"),
+                      doc="nonlinear solver of the momentum balance: picard = red-black "
+                          "line sweeps; mevp, aevp = modified / adaptive EVP "
+                          "(taichi_ice/solvers.py)"),
+        "evp_iterations": Key(int, 500, "", lo=1, hi=100000,
+                              doc="most mevp / aevp iterations per half-step"),
+        "evp_alpha": Key(float, 300.0, "", lo=1.0, hi=1e6,
+                         doc="mevp: alpha = beta (stability needs alpha beta >> the "
+                             "viscous stiffness zeta dt / (A M))"),
+        "evp_alpha_min": Key(float, 5.0, "", lo=1.0, hi=1e6,
+                             doc="aevp: the smallest per-cell alpha"),
+        "residual_interval": Key(int, 10, "", lo=1, hi=100000,
+                                 doc="mevp / aevp: check the residual every so many "
+                                     "iterations"),
+        "iterations": Key(int, 2, "", lo=1, hi=2000,
+                          doc="most picard iterations per half-step (exactly so many "
+                              "when solver.tolerance = 0)"),
+        "tolerance": Key(float, 0.01, "", lo=0.0, hi=1.0, open_hi=True,
+                         doc="a solve has converged when its residual norm is at most "
+                             "this fraction of the residual it started from (0: run "
+                             "solver.iterations unchecked)"),
+        "residual_floor": Key(float, 1e-6, "N/m2", lo=0.0, hi=1e3,
+                              doc="a residual norm at most this has converged whatever it "
+                                  "started from (ice at rest starts at 0)"),
+        "stop_unconverged": Key(bool, False, doc="stop the run (exit 3) at the first "
+                                                 "solve that does not converge, instead of "
+                                                 "a warning in run.log"),
         "p2g": Key(str, "auto", choices=("auto", "atomic", "serial", "tiles"),
                    doc="P2G scatter: auto = the fastest measured for the backend "
                        "(tiles on cpu, atomic on GPUs)"),

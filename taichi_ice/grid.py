@@ -66,6 +66,10 @@ class Grid:
             ti.field(float, (nx + 1, ny)) for _ in range(6))
         self.ya, self.yb, self.yc, self.yd, self.ycp, self.ydp = (
             ti.field(float, (nx, ny + 1)) for _ in range(6))
+        # the momentum residual's line sums (kernels/momentum.residual_stage)
+        self.res_x, self.res_nx = ti.field(float, ny), ti.field(ti.i32, ny)
+        self.res_y, self.res_ny = ti.field(float, nx), ti.field(ti.i32, nx)
+        self.residual_out = ti.field(float, 4)
         # metric of a longitude-latitude grid (set_metric): x-lengths are dx * mx at cell
         # rows (mx_c) and y-face rows (mx_v); Coriolis by row.  A plane keeps mx = 1.
         self.metric = False

@@ -28,6 +28,7 @@ from .grid import Grid
 from . import idealized
 from .kernels import advection, momentum, rheology, sph, transfer
 from .kernels.funcs import x_scale
+from . import solvers
 from .particles import Particles, lattice
 
 
@@ -85,14 +86,10 @@ def _begin_half_step(g: ti.template(), p: ti.template(), law: ti.template(),
     momentum.save_old_stage(g)
 
 
-@ti.kernel
-def _u_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
-    momentum.u_lines(g, phys, dt, parity)                   # Eq. 10, 12-13
-
-
-@ti.kernel
-def _v_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
-    momentum.v_lines(g, phys, dt, parity)                   # Eq. 11-13
+# the line sweeps, one kernel per direction with the colour as an argument (used by the
+# solvers and tools/bench.py)
+_u_lines = momentum.solve_u_lines                           # Eq. 10, 12-13
+_v_lines = momentum.solve_v_lines                           # Eq. 11-13
 
 
 @ti.kernel
@@ -143,6 +140,33 @@ def _uniform_wind(g: ti.template(), wu: float, wv: float):
         g.wind_u[i, j] = wu
     for i, j in g.wind_v:
         g.wind_v[i, j] = wv
+
+
+def new_solver_stats() -> dict:
+    """Counters of the momentum solves (kept in checkpoints): totals over the run and a
+    window since the last output record (:func:`take_window`)."""
+    window = {"solves": 0, "iterations_max": 0, "relative_max": 0.0, "residual_max": 0.0,
+              "unconverged": 0}
+    return {"solves": 0, "iterations": 0, "iterations_max": 0, "relative_max": 0.0,
+            "residual_max": 0.0, "unconverged": 0, "window": window}
+
+
+def record_solve(stats: dict, res) -> None:
+    """Add one :class:`taichi_ice.solvers.SolveResult` to ``stats``."""
+    for d in (stats, stats["window"]):
+        d["solves"] += 1
+        d["iterations_max"] = max(d["iterations_max"], res.iterations)
+        d["relative_max"] = max(d["relative_max"], res.relative)
+        d["residual_max"] = max(d["residual_max"], res.final)
+        d["unconverged"] += 0 if res.converged else 1
+    stats["iterations"] += res.iterations
+
+
+def take_window(stats: dict) -> dict:
+    """The window's counters, which start again from zero."""
+    window = stats["window"]
+    stats["window"] = {k: type(v)(0) for k, v in window.items()}
+    return window
 
 
 class Model:
@@ -197,7 +221,9 @@ class Model:
         self.phys = Physics(cfg)
         self.law = rheology.make_strength(self.phys)
         self.dt = cfg["time"]["dt"]
-        self.iterations = cfg["solver"]["iterations"]
+        self.solver = None                      # set below when the momentum is solved
+        self.solver_stats = new_solver_stats()
+        self.last_unconverged = None            # the newest solve that did not converge
         self.reorder_interval = cfg["solver"]["reorder_interval"]
         self.time = 0.0
         self.steps = 0
@@ -221,6 +247,8 @@ class Model:
             u, v = idealized.prescribed_velocity(cfg, g)
             g.u.from_numpy(u)
             g.v.from_numpy(v)
+        elif self.ice_enabled:
+            self.solver = solvers.make_solver(self)
         if not self.ice_enabled:             # the tide model alone: spun up to t = 0
             self.tide.advance_to(0.0)
             return
@@ -428,12 +456,11 @@ class Model:
             launch(advection.grid_begin, g, law, phys)      # M and P from the grid's h, N
         else:
             launch(_begin_half_step, g, p, law, phys)       # P2G
-        sweeps = (_u_lines, _v_lines) if first else (_v_lines, _u_lines)
-        for _ in range(0 if self.prescribed else self.iterations):   # momentum sweeps
-            launch(rheology.viscosities, g, law, phys)      # Eq. 2-5
-            for sweep in sweeps:
-                for parity in (0, 1):                       # red, then black lines
-                    launch(sweep, g, phys, dt, parity)
+        if self.solver is not None:                         # the momentum balance
+            res = self.solver.solve(dt, first)
+            record_solve(self.solver_stats, res)
+            if not res.converged:
+                self.last_unconverged = res
         if self.eulerian:                                   # h, N advected, ridging cap
             launch(advection.transport, g, phys, dt, self.order, first)
         else:

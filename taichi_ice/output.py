@@ -59,6 +59,18 @@ OCEAN_VARS = {
 }
 FIELD_VARS.update(OCEAN_VARS)
 
+# per output record, over the momentum solves since the record before (taichi_ice/solvers.py)
+SOLVER_VARS = {
+    "solver_iterations": ("1", "most iterations of a momentum solve since the previous "
+                               "record", "", {"dtype": "i4"}),
+    "solver_residual": ("1", "largest final residual norm of a momentum solve since the "
+                             "previous record, relative to its initial residual", "",
+                        {"dtype": "f8"}),
+    "solver_unconverged": ("1", "momentum solves since the previous record that did not "
+                                "reach solver.tolerance or solver.residual_floor", "",
+                           {"dtype": "i4"}),
+}
+
 PARTICLE_VARS = {
     "x": ("m", "particle x position", "projection_x_coordinate"),
     "y": ("m", "particle y position", "projection_y_coordinate"),
@@ -143,6 +155,28 @@ def continued_attrs(attrs: dict, old_history: str) -> dict:
     if not new or old_history == new or old_history.endswith("\n" + new):
         return {**attrs, "history": old_history}
     return {**attrs, "history": old_history.rstrip("\n") + "\n" + new}
+
+
+def solver_names(model) -> tuple:
+    """The per-record solver diagnostics of a model (none without a momentum solve)."""
+    return tuple(SOLVER_VARS) if getattr(model, "solver", None) is not None else ()
+
+
+def solver_record(model) -> dict:
+    """The solver diagnostics of the window since the previous record (which starts
+    again), for :meth:`FieldSeries.append`."""
+    if not solver_names(model):
+        return {}
+    from .model import take_window
+    w = take_window(model.solver_stats)
+    return {"solver_iterations": w["iterations_max"], "solver_residual": w["relative_max"],
+            "solver_unconverged": w["unconverged"]}
+
+
+def _solver_attrs(name: str) -> dict:
+    a = _attrs(SOLVER_VARS[name])
+    a.pop("dtype")
+    return a
 
 
 def field_names(model) -> tuple:
@@ -398,12 +432,13 @@ class FieldSeries:
         self.axes = axes(model)
         self.dims = dims_of(model)
         self.names = field_names(model)
+        self.scalars = solver_names(model)
         self.time_attrs = time_attrs(model)
         self.attrs = dict(attrs)
         self.static = static_fields(model)
         self.geographic = model.cfg["domain"]["kind"] == "arctic"
         self.times: list[float] = []
-        self.records: dict[str, list[np.ndarray]] = {k: [] for k in self.names}
+        self.records: dict[str, list[np.ndarray]] = {k: [] for k in self.names + self.scalars}
         self.path = Path(path) if path is not None else None
         if self.path is None:
             return
@@ -422,6 +457,9 @@ class FieldSeries:
                                      "not the output of this run")
             self.times = times
             self.records = {k: list(np.asarray(nc[k][:n])) for k in self.names}
+            for k in self.scalars:                # (absent from a run's older files)
+                self.records[k] = (list(np.asarray(nc[k][:n])) if k in nc.variables
+                                   else [0] * n)
         self.attrs = continued_attrs(self.attrs, history)
 
     def _var_attrs(self, entry: tuple) -> dict:
@@ -454,19 +492,24 @@ class FieldSeries:
             if self.geographic:
                 a["coordinates"] = "lat lon"
             var.setncatts(a)
+        for name in self.scalars:
+            var = nc.createVariable(name, SOLVER_VARS[name][3]["dtype"], ("time",))
+            var.setncatts(_solver_attrs(name))
         self._add_records(nc)
 
     def _add_records(self, nc) -> None:
         """Write the records that ``nc`` lacks."""
         for n in range(len(nc.dimensions["time"]), len(self.times)):
             nc["time"][n] = self.times[n]
-            for k in self.names:
+            for k in self.names + self.scalars:
                 nc[k][n] = self.records[k][n]
 
     def append(self, time: float, snap: dict[str, np.ndarray]) -> None:
         self.times.append(float(time))
         for k in self.names:
             self.records[k].append(snap[k])
+        for k in self.scalars:                    # solver diagnostics: 0 if not given
+            self.records[k].append(snap.get(k, 0))
         if self.path is not None:
             if self.path.is_file():
                 _replace(self.path, self._add_records, base=self.path)
@@ -478,8 +521,11 @@ class FieldSeries:
 
     def dataset(self) -> xr.Dataset:
         dims = ("time",) + self.dims
-        data = {k: (dims, np.stack(v), self._var_attrs(FIELD_VARS[k]))
-                for k, v in self.records.items()}
+        data = {k: (dims, np.stack(self.records[k]), self._var_attrs(FIELD_VARS[k]))
+                for k in self.names}
+        data.update({k: (("time",), np.asarray(self.records[k],
+                                               dtype=SOLVER_VARS[k][3]["dtype"]),
+                         _solver_attrs(k)) for k in self.scalars})
         data.update({k: v for k, v in self.static.items()
                      if not (self.geographic and k in ("lon", "lat"))})
         coords = {"time": ("time", np.array(self.times), dict(self.time_attrs))}

@@ -18,7 +18,7 @@ from . import __version__, backend, checkpoint
 from .config import to_toml
 from .model import Model
 from .output import (FieldSeries, global_attrs, grid_snapshot, particles_dataset,
-                     write_particles, write_summary)
+                     solver_record, write_particles, write_summary)
 
 
 class SimulationError(RuntimeError):
@@ -84,6 +84,8 @@ class Simulation:
         self.interval = cfg["output"]["interval"]
         self.attrs = global_attrs(cfg)
         self.last_checkpoint: Path | None = None
+        self._unconverged_seen = 0              # unconverged solves already reported
+        self._solver_warned = False
 
     @classmethod
     def resume(cls, run_dir: str | Path, overrides: list | None = None,
@@ -119,6 +121,7 @@ class Simulation:
         if self.restart is not None:
             path, head = self.restart
             checkpoint.restore(path, m, head, self.series)
+            self._unconverged_seen = m.solver_stats["unconverged"]
             schedule.update(head["schedule"])
             if o["checkpoint_interval"] != head["schedule"].get("checkpoint_every"):
                 schedule["next_checkpoint"] = m.time + o["checkpoint_interval"]
@@ -153,7 +156,7 @@ class Simulation:
         eps = 1e-6 * m.dt
         try:
             if self.restart is None:
-                fields.append(0.0, grid_snapshot(m))
+                fields.append(0.0, {**grid_snapshot(m), **solver_record(m)})
                 if tracks is not None:
                     tracks.append(0.0)
             while True:
@@ -165,6 +168,7 @@ class Simulation:
                 if m.steps >= self.n_steps:
                     break
                 m.step()
+                self._solver_check()
                 if bar is not None:
                     self._progress(bar)
                 last = m.steps == self.n_steps
@@ -174,6 +178,7 @@ class Simulation:
                 if self._due(schedule, "next_out", self.interval) or last:
                     snap = grid_snapshot(m)
                     self._check_finite(snap)
+                    snap.update(self._solver_window())
                     fields.append(m.time, snap)
                 if tracks is not None and self._due(schedule, "next_track",
                                                     o["particle_interval"]):
@@ -211,6 +216,15 @@ class Simulation:
             "taichi_version": ".".join(map(str, ti.__version__)),
             "taichi_ice_version": __version__,
         }
+        if m.solver is not None:
+            st = m.solver_stats
+            self.summary["solver"] = {
+                "method": m.solver.name, "tolerance": self.cfg["solver"]["tolerance"],
+                "max_iterations": m.solver.max_iterations, "solves": st["solves"],
+                "iterations_mean": st["iterations"] / max(st["solves"], 1),
+                "iterations_max": st["iterations_max"],
+                "relative_residual_max": st["relative_max"],
+                "residual_max": st["residual_max"], "unconverged": st["unconverged"]}
         if self.restart is not None:
             self.summary["resumed_from"] = self.restart[0].name
         ds = fields.dataset()
@@ -232,6 +246,41 @@ class Simulation:
                            {k: pds[k].values for k in PARTICLE_FIELDS})
             del pds
         return ds
+
+    def _solver_check(self) -> None:
+        """After a step: stop (solver.stop_unconverged) or note in run.log the first
+        momentum solve that did not converge; later ones are summed up once per output
+        record (:meth:`_solver_window`), so the log stays short."""
+        m = self.model
+        if m.solver is None or m.solver_stats["unconverged"] == self._unconverged_seen:
+            return
+        self._unconverged_seen = m.solver_stats["unconverged"]
+        res, cfg = m.last_unconverged, self.cfg["solver"]
+        what = (f"step {m.steps} (t = {m.time:g} s): the {m.solver.name} momentum solve did "
+                f"not converge in {res.iterations} iterations (residual {res.final:.3g} "
+                f"N/m2, {res.relative:.3g} of its initial {res.initial:.3g}; "
+                f"solver.tolerance = {cfg['tolerance']:g}, solver.residual_floor = "
+                f"{cfg['residual_floor']:g})")
+        if cfg["stop_unconverged"]:
+            raise SimulationError(f"{what} -- raise solver.iterations or choose another "
+                                  f"solver.method{self._kept()}")
+        if not self._solver_warned and self.out is not None:
+            self._solver_warned = True
+            _log(self.out / "run.log", f"warning: {what}; later ones are counted at each "
+                                       "output record")
+
+    def _solver_window(self) -> dict:
+        """The solver diagnostics of this record, and a run.log line if some solves since
+        the previous record did not converge."""
+        rec = solver_record(self.model)
+        if rec.get("solver_unconverged") and self.out is not None:
+            m = self.model
+            _log(self.out / "run.log",
+                 f"warning: t = {m.time:g} s: {rec['solver_unconverged']} momentum solves "
+                 f"since the previous record did not converge (most iterations "
+                 f"{rec['solver_iterations']}, worst relative residual "
+                 f"{rec['solver_residual']:.3g})")
+        return rec
 
     def _due(self, schedule: dict, key: str, every: float) -> bool:
         """Whether the time ``schedule[key]`` has come (``every`` > 0); if so, move it

@@ -47,7 +47,8 @@ def pytest_addoption(parser):
 # workers, worker 1 gets the 1st and 4th, worker 2 the 2nd and 5th, ...), then one more to
 # whichever frees up; so the longest files go first and no long file comes last.
 SLOW_FILES = ("test_restart.py", "test_kernels.py", "test_bohai.py", "test_model.py",
-              "test_cli.py", "test_constituents.py", "test_ridging_more.py", "test_arctic.py",
+              "test_cli.py", "test_solvers.py", "test_constituents.py", "test_ridging_more.py",
+              "test_arctic.py",
               "test_ensemble.py", "test_guards.py", "test_model_files.py", "test_bench.py",
               "test_eulerian.py", "test_cf.py")
 # (default layer, longest first by the durations of a CI run; the slow layer's files

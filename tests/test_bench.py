@@ -22,8 +22,11 @@ def test_bench_json_and_peers():
     assert KEYS <= set(r) and set(r["phases"]) == PHASES
     assert abs(r["particles"] - 2e4) < 0.1 * 2e4
     assert r["bytes_per_particle"] <= 136 and r["fp"] == "f64"
-    # 2 + 5 per iteration (2 iterations), plus one reorder every 10 steps: < 12.1
-    assert 12 <= r["kernel_launches_per_half_step"] < 12.1
+    # P2G, G2P and the first residual, then 4 sweeps + 1 residual per iteration, plus
+    # one reorder every 10 steps
+    its = r["solver"]["iterations_per_half_step"]
+    assert 1 <= its <= 2 and r["solver"]["method"] == "picard"
+    assert 3 + 5 * its <= r["kernel_launches_per_half_step"] < 3 + 5 * its + 0.1
     assert r["particle_half_steps_per_second"] * r["seconds_per_half_step"] == \
         __import__("pytest").approx(r["particles"])
     for lib in ("numpy", "numba"):

@@ -35,8 +35,8 @@ import taichi as ti  # noqa: E402
 
 from taichi_ice import backend  # noqa: E402
 from taichi_ice.config import load_case  # noqa: E402
-from taichi_ice.kernels import rheology, sph, transfer  # noqa: E402
-from taichi_ice.model import Model, _u_lines, _v_lines  # noqa: E402
+from taichi_ice.kernels import sph, transfer  # noqa: E402
+from taichi_ice.model import Model  # noqa: E402
 from taichi_ice.particles import bytes_per_particle  # noqa: E402
 
 PHASES = ("p2g", "momentum", "g2p", "drift", "sort", "density", "thickness")
@@ -83,14 +83,9 @@ def phase_calls(m: Model, first: bool) -> dict:
     """The half-step as one callable per phase (the fused kernels do the same work)."""
     g, p, law, phys = m.grid, m.particles, m.law, m.phys
     dt = 0.5 * m.dt
-    sweeps = (_u_lines, _v_lines) if first else (_v_lines, _u_lines)
 
-    def momentum():
-        for _ in range(m.iterations):
-            rheology.viscosities(g, law, phys)
-            for sweep in sweeps:
-                for parity in (0, 1):
-                    sweep(g, phys, dt, parity)
+    def momentum():                     # the model's own solver, stopped as in a run
+        m.solver.solve(dt, first)
     return {"p2g": lambda: _p2g(g, p, law, phys), "momentum": momentum,
             "g2p": lambda: transfer.g2p(g, p), "drift": lambda: transfer.drift(g, p, dt),
             "sort": lambda: sph.bin_particles(g, p),
@@ -106,6 +101,7 @@ def measure(args) -> tuple[dict, Model]:
         m.step()
     ti.sync()
     halves, launches0 = [], m.launches
+    solves0, iterations0 = m.solver_stats["solves"], m.solver_stats["iterations"]
     for _ in range(args.steps):
         for first in (True, False):
             halves.append(_timed(lambda: m.half_step(first)))
@@ -113,6 +109,8 @@ def measure(args) -> tuple[dict, Model]:
         if m.reorder_interval and m.steps % m.reorder_interval == 0:
             halves[-1] += _timed(m.reorder)
     launches = (m.launches - launches0) / len(halves)
+    st = m.solver_stats
+    iterations = (st["iterations"] - iterations0) / max(st["solves"] - solves0, 1)
     phases = {k: [] for k in PHASES}
     for _ in range(args.steps):
         for first in (True, False):
@@ -127,6 +125,9 @@ def measure(args) -> tuple[dict, Model]:
         "particle_half_steps_per_second": n / median,
         "phases": {k: statistics.median(v) for k, v in phases.items()},
         "kernel_launches_per_half_step": launches,
+        "solver": {"method": m.solver.name, "tolerance": cfg["solver"]["tolerance"],
+                   "iterations_per_half_step": iterations,
+                   "relative_residual_max": st["relative_max"]},
         "bytes_per_particle": bytes_per_particle(state["fp"]),
         "grid_bytes_per_particle": _grid_bytes(m) / n,
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,

@@ -61,6 +61,38 @@ def _ubar(g: ti.template(), field: ti.template(), i, j):
     return s / ti.max(n, 1)
 
 
+@ti.func
+def _u_advection(g: ti.template(), i, j, dx):
+    """(U.grad) U at U-face (i, j), upwind, from the half-step's starting velocity."""
+    uo = g.u_old[i, j]
+    dudx = (g.u_old[i + 1, j] - uo) / dx
+    if uo > 0.0:
+        dudx = (uo - g.u_old[i - 1, j]) / dx
+    vo = _vbar(g, g.v_old, i, j)
+    dudy = 0.0
+    if vo > 0.0 and j > 0:
+        dudy = (uo - g.u_old[i, j - 1]) / g.dy
+    elif vo < 0.0 and j + 1 < g.ny:
+        dudy = (g.u_old[i, j + 1] - uo) / g.dy
+    return uo * dudx + vo * dudy
+
+
+@ti.func
+def _v_advection(g: ti.template(), i, j, dx):
+    """(U.grad) V at V-face (i, j), upwind, from the half-step's starting velocity."""
+    vo = g.v_old[i, j]
+    dvdy = (g.v_old[i, j + 1] - vo) / g.dy
+    if vo > 0.0:
+        dvdy = (vo - g.v_old[i, j - 1]) / g.dy
+    uo = _ubar(g, g.u_old, i, j)
+    dvdx = 0.0
+    if uo > 0.0 and i > 0:
+        dvdx = (vo - g.v_old[i - 1, j]) / dx
+    elif uo < 0.0 and i + 1 < g.nx:
+        dvdx = (g.v_old[i + 1, j] - vo) / dx
+    return uo * dvdx + vo * dvdy
+
+
 BLOCK = 8   # x-lines assembled together: the [i, j] fields are j-contiguous
 
 
@@ -101,17 +133,7 @@ def _u_row(g: ti.template(), phys: ti.template(), dt, i, j):
                  + mu * f * vb
                  - mu * phys.gravity * (g.ssh[i, j] - g.ssh[i - 1, j]) / dx)
         if ti.static(phys.advection):
-            uo = g.u_old[i, j]
-            dudx = (g.u_old[i + 1, j] - uo) / dx
-            if uo > 0.0:
-                dudx = (uo - g.u_old[i - 1, j]) / dx
-            vo = _vbar(g, g.v_old, i, j)
-            dudy = 0.0
-            if vo > 0.0 and j > 0:
-                dudy = (uo - g.u_old[i, j - 1]) / g.dy
-            elif vo < 0.0 and j + 1 < g.ny:
-                dudy = (g.u_old[i, j + 1] - uo) / g.dy
-            force -= mu * (uo * dudx + vo * dudy)
+            force -= mu * _u_advection(g, i, j, dx)
         d = mu * g.u_old[i, j] + dt * force
         b = ti.max(b, 1e-30)   # no ice, no wind, no current: U = 0
     return a, b, c, d
@@ -147,6 +169,48 @@ def u_lines(g: ti.template(), phys: ti.template(), dt, parity):
 
 
 @ti.func
+def _v_row(g: ti.template(), phys: ti.template(), dt, i, j):
+    """Coefficients (a, b, c, d) of V-face (i, j) in its y-line's tridiagonal system."""
+    a, b, c, d = 0.0, 1.0, 0.0, 0.0
+    if g.vmask[i, j] == 1:
+        dx = g.dx * g.mx_v[j] if ti.static(g.metric) else g.dx
+        f = g.f_v[j] if ti.static(g.metric) else phys.coriolis
+        mv = 0.5 * (g.mass[i, j - 1] + g.mass[i, j])
+        zp_s = g.zeta[i, j - 1] + g.eta[i, j - 1]
+        zp_n = g.zeta[i, j] + g.eta[i, j]
+        zm_s = g.zeta[i, j - 1] - g.eta[i, j - 1]
+        zm_n = g.zeta[i, j] - g.eta[i, j]
+        ee = g.eta_corner[i + 1, j]
+        ew = g.eta_corner[i, j]
+        ub = _ubar(g, g.u, i, j)
+        wu, wv = _ubar(g, g.wind_u, i, j), g.wind_v[i, j]
+        cu, cv = _ubar(g, g.current_u, i, j), g.current_v[i, j]
+        vi = g.v[i, j]
+        ca, fa = drag(phys.rho_air * phys.drag_air, wv, wu, vi, ub)
+        cw, fw = drag(phys.rho_water * phys.drag_water, cv, cu, vi, ub)
+        a = -dt * zp_s / g.dy ** 2
+        c = -dt * zp_n / g.dy ** 2
+        b = mv + dt * ((zp_s + zp_n) / g.dy ** 2 + (ee + ew) / dx ** 2 + ca + cw)
+        ve = g.v[ti.min(i + 1, g.nx - 1), j]   # ee, ew vanish on the walls
+        vw = g.v[ti.max(i - 1, 0), j]
+        uy_e = (g.u[i + 1, j] - g.u[i + 1, j - 1]) / g.dy
+        uy_w = (g.u[i, j] - g.u[i, j - 1]) / g.dy
+        force = ((zm_n * (g.u[i + 1, j] - g.u[i, j])
+                  - zm_s * (g.u[i + 1, j - 1] - g.u[i, j - 1])) / (dx * g.dy)
+                 - (g.pressure[i, j] - g.pressure[i, j - 1]) / (2.0 * g.dy)
+                 + (ee * ve + ew * vw) / dx ** 2
+                 + (ee * uy_e - ew * uy_w) / dx
+                 + fa + fw
+                 - mv * f * ub
+                 - mv * phys.gravity * (g.ssh[i, j] - g.ssh[i, j - 1]) / g.dy)
+        if ti.static(phys.advection):
+            force -= mv * _v_advection(g, i, j, dx)
+        d = mv * g.v_old[i, j] + dt * force
+        b = ti.max(b, 1e-30)
+    return a, b, c, d
+
+
+@ti.func
 def v_lines(g: ti.template(), phys: ti.template(), dt, parity):
     """Implicit V along the y-lines (columns) of one colour: columns i = parity, parity+2."""
     nf = g.ny + 1
@@ -154,52 +218,7 @@ def v_lines(g: ti.template(), phys: ti.template(), dt, parity):
     for ii in range((g.nx + 1 - parity) // 2):
         i = 2 * ii + parity
         for j in range(nf):
-            a, b, c, d = 0.0, 1.0, 0.0, 0.0
-            if g.vmask[i, j] == 1:
-                dx = g.dx * g.mx_v[j] if ti.static(g.metric) else g.dx
-                f = g.f_v[j] if ti.static(g.metric) else phys.coriolis
-                mv = 0.5 * (g.mass[i, j - 1] + g.mass[i, j])
-                zp_s = g.zeta[i, j - 1] + g.eta[i, j - 1]
-                zp_n = g.zeta[i, j] + g.eta[i, j]
-                zm_s = g.zeta[i, j - 1] - g.eta[i, j - 1]
-                zm_n = g.zeta[i, j] - g.eta[i, j]
-                ee = g.eta_corner[i + 1, j]
-                ew = g.eta_corner[i, j]
-                ub = _ubar(g, g.u, i, j)
-                wu, wv = _ubar(g, g.wind_u, i, j), g.wind_v[i, j]
-                cu, cv = _ubar(g, g.current_u, i, j), g.current_v[i, j]
-                vi = g.v[i, j]
-                ca, fa = drag(phys.rho_air * phys.drag_air, wv, wu, vi, ub)
-                cw, fw = drag(phys.rho_water * phys.drag_water, cv, cu, vi, ub)
-                a = -dt * zp_s / g.dy ** 2
-                c = -dt * zp_n / g.dy ** 2
-                b = mv + dt * ((zp_s + zp_n) / g.dy ** 2 + (ee + ew) / dx ** 2 + ca + cw)
-                ve = g.v[ti.min(i + 1, g.nx - 1), j]   # ee, ew vanish on the walls
-                vw = g.v[ti.max(i - 1, 0), j]
-                uy_e = (g.u[i + 1, j] - g.u[i + 1, j - 1]) / g.dy
-                uy_w = (g.u[i, j] - g.u[i, j - 1]) / g.dy
-                force = ((zm_n * (g.u[i + 1, j] - g.u[i, j])
-                          - zm_s * (g.u[i + 1, j - 1] - g.u[i, j - 1])) / (dx * g.dy)
-                         - (g.pressure[i, j] - g.pressure[i, j - 1]) / (2.0 * g.dy)
-                         + (ee * ve + ew * vw) / dx ** 2
-                         + (ee * uy_e - ew * uy_w) / dx
-                         + fa + fw
-                         - mv * f * ub
-                         - mv * phys.gravity * (g.ssh[i, j] - g.ssh[i, j - 1]) / g.dy)
-                if ti.static(phys.advection):
-                    vo = g.v_old[i, j]
-                    dvdy = (g.v_old[i, j + 1] - vo) / g.dy
-                    if vo > 0.0:
-                        dvdy = (vo - g.v_old[i, j - 1]) / g.dy
-                    uo = _ubar(g, g.u_old, i, j)
-                    dvdx = 0.0
-                    if uo > 0.0 and i > 0:
-                        dvdx = (vo - g.v_old[i - 1, j]) / dx
-                    elif uo < 0.0 and i + 1 < g.nx:
-                        dvdx = (g.v_old[i + 1, j] - vo) / dx
-                    force -= mv * (uo * dvdx + vo * dvdy)
-                d = mv * g.v_old[i, j] + dt * force
-                b = ti.max(b, 1e-30)
+            a, b, c, d = _v_row(g, phys, dt, i, j)
             g.ya[i, j] = a
             g.yb[i, j] = b
             g.yc[i, j] = c
@@ -207,6 +226,54 @@ def v_lines(g: ti.template(), phys: ti.template(), dt, parity):
         thomas(g.ya, g.yb, g.yc, g.yd, g.ycp, g.ydp, i, nf)
         for j in range(nf):
             g.v[i, j] = g.ydp[i, j]
+
+
+@ti.func
+def residual_stage(g: ti.template(), phys: ti.template(), dt, out: ti.template()):
+    """The nonlinear residual of the discrete momentum equations at the current U, V,
+    with the viscosities, pressure and drags of that velocity (call after the
+    viscosities): for every water face with ice mass on either side, the row of the line
+    sweeps ``a U_w + b U + c U_e - d`` (d holding the terms of the other lines at their
+    current values, so this is the full equation, not the line system), divided by the
+    time step: a force per unit area (N/m2).  ``out`` = [sum over U-faces of its square,
+    their count, the same for V].  Rows and columns are summed one per thread and the
+    line sums in order on one thread: the same bits on any thread count or backend
+    ordering (no float atomics), which a stopping test needs for exact restarts."""
+    ti.loop_config(serialize=g.serial)
+    for j in range(g.ny):
+        s, n = 0.0, 0
+        for i in range(1, g.nx):
+            if g.umask[i, j] == 1 and g.mass[i - 1, j] + g.mass[i, j] > 0.0:
+                a, b, c, d = _u_row(g, phys, dt, i, j)
+                r = (a * g.u[i - 1, j] + b * g.u[i, j] + c * g.u[i + 1, j] - d) / dt
+                s += r * r
+                n += 1
+        g.res_x[j] = s
+        g.res_nx[j] = n
+    ti.loop_config(serialize=g.serial)
+    for i in range(g.nx):
+        s, n = 0.0, 0
+        for j in range(1, g.ny):
+            if g.vmask[i, j] == 1 and g.mass[i, j - 1] + g.mass[i, j] > 0.0:
+                a, b, c, d = _v_row(g, phys, dt, i, j)
+                r = (a * g.v[i, j - 1] + b * g.v[i, j] + c * g.v[i, j + 1] - d) / dt
+                s += r * r
+                n += 1
+        g.res_y[i] = s
+        g.res_ny[i] = n
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        su, nu, sv, nv = 0.0, 0, 0.0, 0
+        for j in range(g.ny):
+            su += g.res_x[j]
+            nu += g.res_nx[j]
+        for i in range(g.nx):
+            sv += g.res_y[i]
+            nv += g.res_ny[i]
+        out[0] = su
+        out[1] = ti.cast(nu, float)
+        out[2] = sv
+        out[3] = ti.cast(nv, float)
 
 
 @ti.func

@@ -1,0 +1,139 @@
+"""The momentum solvers (taichi_ice/solvers.py): the residual against a problem whose exact
+discrete solution is known, each method falling to the tolerance there, the methods
+agreeing with each other, and the diagnostics a run writes (summary.json, run.log,
+fields.nc) with solver.stop_unconverged's exit 3."""
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from conftest import ROOT
+from taichi_ice import solvers
+from taichi_ice.config import load_case
+from taichi_ice.model import Model
+
+METHODS = ("picard", "mevp", "aevp")
+
+
+def _basin(**over):
+    cfg = {"domain": {"length_x": 8000.0, "length_y": 6000.0},
+           "grid": {"dx": 400.0, "dy": 400.0}, "time": {"dt": 60.0, "duration": 600.0},
+           "wind": {"speed": 12.0, "direction": 270.0}, "physics": {"coriolis": 0.0}}
+    for key, value in over.items():
+        section, name = key.split("__")
+        cfg.setdefault(section, {})[name] = value
+    return load_case(cfg)
+
+
+def _free_drift_speed(cfg) -> float:
+    """1-D free drift under a wind along x: rho_a C_a (W - U)^2 = rho_w C_w U^2."""
+    ph = cfg["physics"]
+    ka, kw = ph["rho_air"] * ph["drag_air"], ph["rho_water"] * ph["drag_water"]
+    return cfg["wind"]["speed"] * math.sqrt(ka) / (math.sqrt(ka) + math.sqrt(kw))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_residual_vanishes_at_the_exact_discrete_solution(arch, method, fp_tol):
+    """No internal stress (strength 0), a wind along x, no Coriolis, no current, and the
+    half-step starting from free drift: every row is 1-D and U = the free drift, V = 0 is
+    the exact discrete solution.  The residual is round-off there and the drift's inertia
+    plus the wind stress at rest; from rest, the solver drives it below the tolerance, and U to free drift."""
+    tol = 1e-6 if fp_tol < 1e-9 else 1e-4
+    cfg = _basin(solver__method=method, solver__tolerance=tol, solver__iterations=50,
+                 solver__evp_iterations=2000, solver__residual_floor=0.0,
+                 solver__evp_alpha=30.0,     # no stress to keep stable; mevp's error falls
+                 physics__advection=False)   # as (1 - 1/beta)^p; (U.grad)U of the drift
+                                             # is not 0 at the walls
+    m = Model(cfg)
+    g = m.grid
+    nx, ny = g.nx, g.ny
+    g.mass.from_numpy(np.full((nx, ny), 900.0 * 0.5))
+    g.strength_raw.fill(0.0)
+    fd = _free_drift_speed(cfg)
+    um = g.umask.to_numpy()
+    g.u_old.from_numpy(fd * um.astype(float))
+    g.v_old.fill(0.0)
+    dt = 0.5 * m.dt
+    g.u.from_numpy(fd * um.astype(float))
+    g.v.fill(0.0)
+    exact = solvers.residual(m, dt)
+    g.u.fill(0.0)
+    at_rest = solvers.residual(m, dt)
+    ph = cfg["physics"]
+    # at rest the U rows are left with the drift's inertia and the wind stress; the V
+    # rows balance (RMS over both)
+    row = 450.0 * fd / dt + ph["rho_air"] * ph["drag_air"] * 12.0 ** 2
+    n_u, n_v = int(um.sum()), int(g.vmask.to_numpy().sum())
+    assert at_rest == pytest.approx(row * math.sqrt(n_u / (n_u + n_v)), rel=1e-5)
+    assert exact <= 1e3 * fp_tol * at_rest, (exact, at_rest)
+    res = m.solver.solve(dt, True)
+    assert res.converged and res.final <= tol * res.initial, res
+    assert res.initial == pytest.approx(at_rest, rel=1e-9)
+    u = g.u.to_numpy()[1:-1]
+    np.testing.assert_allclose(u, fd, rtol=30 * tol)
+    assert np.abs(g.v.to_numpy()).max() <= 1e-6 * fd
+
+
+def test_methods_agree_at_convergence(cpu_arch):
+    """Compact ice with Hibler's strength pushed against a wall: picard, mevp and aevp,
+    each converged to a relative residual of 1e-3 in every solve of 10 steps, end within
+    1 % of each other (relative L2 of the velocity)."""
+    out = {}
+    for method in METHODS:
+        m = Model(_basin(physics__strength="hibler", ice__thickness=0.3,
+                         solver__tolerance=1e-3, solver__iterations=400,
+                         solver__evp_iterations=4000, solver__method=method))
+        for _ in range(10):
+            m.step()
+        st = m.solver_stats
+        assert st["unconverged"] == 0 and st["relative_max"] <= 1e-3, (method, st)
+        out[method] = np.concatenate([m.grid.u.to_numpy().ravel(), m.grid.v.to_numpy().ravel()])
+    ref = out["picard"]
+    scale = np.linalg.norm(ref)
+    assert scale > 0
+    for method in ("mevp", "aevp"):
+        assert np.linalg.norm(out[method] - ref) / scale < 0.01, method
+
+
+def _cli(*args, cwd):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "taichi_ice", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_unconverged_solves_are_reported_or_stop_the_run(tmp_path):
+    """One Picard iteration against a tolerance it cannot meet: summary.json counts the
+    unconverged solves, run.log warns once and then once per output record, fields.nc
+    carries the iterations and residuals per record; with solver.stop_unconverged the run
+    stops at the first with one line and exit code 3."""
+    case = ROOT / "cases" / "ridging.toml"
+    sets = ["time.duration=360", "output.interval=120", "output.pictures=false",
+            "domain.length_x=8000", "domain.length_y=8000", 'physics.strength="hibler"',
+            "solver.iterations=1", "solver.tolerance=1e-6", "solver.residual_floor=0"]
+    args = [a for s in sets for a in ("--set", s)]
+    r = _cli("run", str(case), "--out", str(tmp_path / "a"), *args, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())["solver"]
+    assert s["method"] == "picard" and s["solves"] == 2 * 40
+    assert s["unconverged"] == s["solves"] and s["iterations_max"] == 1
+    assert s["iterations_mean"] == 1.0 and 0 < s["relative_residual_max"]
+    log = (tmp_path / "a" / "run.log").read_text().splitlines()
+    warnings = [line for line in log if line.startswith("warning:")]
+    assert len(warnings) == 1 + 3, warnings          # the first, then one per record
+    assert "did not converge in 1 iterations" in warnings[0]
+    with xr.open_dataset(tmp_path / "a" / "fields.nc", decode_times=False) as ds:
+        assert ds["solver_iterations"].values.tolist() == [0, 1, 1, 1]
+        counts = ds["solver_unconverged"].values
+        assert counts[0] == 0 and (counts[1:] > 0).all() and counts.sum() == s["solves"]
+        assert (ds["solver_residual"].values[1:] > 0).all()
+    r = _cli("run", str(case), "--out", str(tmp_path / "b"), *args,
+             "--set", "solver.stop_unconverged=true", cwd=tmp_path)
+    assert r.returncode == 3, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "step 1 " in lines[0] and "did not converge" in lines[0], lines
+    assert "Traceback" not in r.stderr
