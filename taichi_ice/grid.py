@@ -69,7 +69,8 @@ class Grid:
         # the momentum residual's line sums (kernels/momentum.residual_stage)
         self.res_x, self.res_nx = ti.field(float, ny), ti.field(ti.i32, ny)
         self.res_y, self.res_ny = ti.field(float, nx), ti.field(ti.i32, nx)
-        self.residual_out = ti.field(float, 4)
+        self.res_xu, self.res_yu = ti.field(float, ny), ti.field(float, nx)
+        self.residual_out = ti.field(float, 6)
         # metric of a longitude-latitude grid (set_metric): x-lengths are dx * mx at cell
         # rows (mx_c) and y-face rows (mx_v); Coriolis by row.  A plane keeps mx = 1.
         self.metric = False

@@ -57,14 +57,22 @@ class SolveResult:
         return self.final / self.initial if self.initial > 0.0 else 0.0
 
 
-def residual(model, dt: float) -> float:
-    """||F|| (N/m2, root mean square over the water faces with ice) at the model's
-    current velocity; also leaves the viscosities, pressure and divergence of it."""
+def residuals(model, dt: float) -> tuple[float, float]:
+    """(||F|| in N/m2, ||D^-1 F|| in m/s), root mean squares over the water faces with ice
+    at the model's current velocity (D: the rows' diagonals); also leaves the
+    viscosities, pressure and divergence of that velocity."""
     g = model.grid
     model._launch(_residual, g, model.law, model.phys, dt)
-    su, nu, sv, nv = (float(x) for x in g.residual_out.to_numpy())
+    su, nu, sv, nv, wu, wv = (float(x) for x in g.residual_out.to_numpy())
     n = nu + nv
-    return math.sqrt((su + sv) / n) if n > 0.0 else 0.0
+    if n <= 0.0:
+        return 0.0, 0.0
+    return math.sqrt((su + sv) / n), math.sqrt((wu + wv) / n)
+
+
+def residual(model, dt: float) -> float:
+    """||F|| (N/m2, :func:`residuals`)."""
+    return residuals(model, dt)[0]
 
 
 class Picard:

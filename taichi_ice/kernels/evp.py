@@ -23,7 +23,7 @@ import math
 import taichi as ti
 
 from .momentum import _ubar, _u_advection, _v_advection, _vbar, drag
-from .rheology import corner_shear, viscosities_stage
+from .rheology import cell_strain, corner_shear, viscosities_stage
 
 
 @ti.kernel
@@ -36,8 +36,7 @@ def stress(g: ti.template(), law: ti.template(), phys: ti.template(), dt: float,
         s11, s22, a = 0.0, 0.0, alpha
         if g.mask[i, j] == 1:
             dx = g.dx * g.mx_c[j] if ti.static(g.metric) else g.dx
-            e11 = (g.u[i + 1, j] - g.u[i, j]) / dx
-            e22 = (g.v[i, j + 1] - g.v[i, j]) / g.dy
+            e11, e22, _ = cell_strain(g, i, j)
             zp = g.zeta[i, j] + g.eta[i, j]
             zm = g.zeta[i, j] - g.eta[i, j]
             s11 = zp * e11 + zm * e22 - 0.5 * g.pressure[i, j]

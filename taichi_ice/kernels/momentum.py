@@ -235,45 +235,55 @@ def residual_stage(g: ti.template(), phys: ti.template(), dt, out: ti.template()
     viscosities): for every water face with ice mass on either side, the row of the line
     sweeps ``a U_w + b U + c U_e - d`` (d holding the terms of the other lines at their
     current values, so this is the full equation, not the line system), divided by the
-    time step: a force per unit area (N/m2).  ``out`` = [sum over U-faces of its square,
-    their count, the same for V].  Rows and columns are summed one per thread and the
+    time step: a force per unit area (N/m2), and divided by the row's diagonal: the
+    velocity change (m/s) that would zero that row alone.  ``out`` = [sum over U-faces of
+    the force's square, their count, the same for V, the sums of the velocity's squares
+    over U-faces and V-faces].  Rows and columns are summed one per thread and the
     line sums in order on one thread: the same bits on any thread count or backend
     ordering (no float atomics), which a stopping test needs for exact restarts."""
     ti.loop_config(serialize=g.serial)
     for j in range(g.ny):
-        s, n = 0.0, 0
+        s, su, n = 0.0, 0.0, 0
         for i in range(1, g.nx):
             if g.umask[i, j] == 1 and g.mass[i - 1, j] + g.mass[i, j] > 0.0:
                 a, b, c, d = _u_row(g, phys, dt, i, j)
-                r = (a * g.u[i - 1, j] + b * g.u[i, j] + c * g.u[i + 1, j] - d) / dt
-                s += r * r
+                r = a * g.u[i - 1, j] + b * g.u[i, j] + c * g.u[i + 1, j] - d
+                s += (r / dt) ** 2
+                su += (r / b) ** 2
                 n += 1
         g.res_x[j] = s
+        g.res_xu[j] = su
         g.res_nx[j] = n
     ti.loop_config(serialize=g.serial)
     for i in range(g.nx):
-        s, n = 0.0, 0
+        s, su, n = 0.0, 0.0, 0
         for j in range(1, g.ny):
             if g.vmask[i, j] == 1 and g.mass[i, j - 1] + g.mass[i, j] > 0.0:
                 a, b, c, d = _v_row(g, phys, dt, i, j)
-                r = (a * g.v[i, j - 1] + b * g.v[i, j] + c * g.v[i, j + 1] - d) / dt
-                s += r * r
+                r = a * g.v[i, j - 1] + b * g.v[i, j] + c * g.v[i, j + 1] - d
+                s += (r / dt) ** 2
+                su += (r / b) ** 2
                 n += 1
         g.res_y[i] = s
+        g.res_yu[i] = su
         g.res_ny[i] = n
     ti.loop_config(serialize=True)
     for _ in range(1):
-        su, nu, sv, nv = 0.0, 0, 0.0, 0
+        su, nu, sv, nv, wu, wv = 0.0, 0, 0.0, 0, 0.0, 0.0
         for j in range(g.ny):
             su += g.res_x[j]
+            wu += g.res_xu[j]
             nu += g.res_nx[j]
         for i in range(g.nx):
             sv += g.res_y[i]
+            wv += g.res_yu[i]
             nv += g.res_ny[i]
         out[0] = su
         out[1] = ti.cast(nu, float)
         out[2] = sv
         out[3] = ti.cast(nv, float)
+        out[4] = wu
+        out[5] = wv
 
 
 @ti.func

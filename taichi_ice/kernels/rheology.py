@@ -85,17 +85,25 @@ def corner_shear(g: ti.template(), i, j):
 
 
 @ti.func
+def cell_strain(g: ti.template(), i, j):
+    """Strain rates (e11, e22, e12) at the centre of water cell (i, j): face differences,
+    e12 the mean of the four corners'."""
+    dx = g.dx * g.mx_c[j] if ti.static(g.metric) else g.dx
+    e11 = (g.u[i + 1, j] - g.u[i, j]) / dx
+    e22 = (g.v[i, j + 1] - g.v[i, j]) / g.dy
+    e12 = 0.25 * (corner_shear(g, i, j) + corner_shear(g, i + 1, j)
+                  + corner_shear(g, i, j + 1) + corner_shear(g, i + 1, j + 1))
+    return e11, e22, e12
+
+
+@ti.func
 def viscosities_stage(g: ti.template(), law: ti.template(), phys: ti.template()):
     """Eq. (3-4) at the cell centres from the current velocities; eta at the corners."""
     ti.loop_config(serialize=g.serial)
     for i, j in ti.ndrange(g.nx, g.ny):
         zeta, eta, press, div = 0.0, 0.0, 0.0, 0.0
         if g.mask[i, j] == 1:
-            dx = g.dx * g.mx_c[j] if ti.static(g.metric) else g.dx
-            e11 = (g.u[i + 1, j] - g.u[i, j]) / dx
-            e22 = (g.v[i, j + 1] - g.v[i, j]) / g.dy
-            e12 = 0.25 * (corner_shear(g, i, j) + corner_shear(g, i + 1, j)
-                          + corner_shear(g, i, j + 1) + corner_shear(g, i + 1, j + 1))
+            e11, e22, e12 = cell_strain(g, i, j)
             div = e11 + e22
             press = law.coefficient(div) * g.strength_raw[i, j]
             delta = ti.max(deformation(e11, e22, e12, phys.ellipse), phys.delta_min)
@@ -135,11 +143,7 @@ def deformation_rates(g: ti.template(), div: ti.template(), shear: ti.template()
     for i, j in ti.ndrange(g.nx, g.ny):
         d, s = 0.0, 0.0
         if g.mask[i, j] == 1:
-            dx = g.dx * g.mx_c[j] if ti.static(g.metric) else g.dx
-            e11 = (g.u[i + 1, j] - g.u[i, j]) / dx
-            e22 = (g.v[i, j + 1] - g.v[i, j]) / g.dy
-            e12 = 0.25 * (corner_shear(g, i, j) + corner_shear(g, i + 1, j)
-                          + corner_shear(g, i, j + 1) + corner_shear(g, i + 1, j + 1))
+            e11, e22, e12 = cell_strain(g, i, j)
             d = e11 + e22
             s = ti.sqrt((e11 - e22) ** 2 + 4.0 * e12 * e12)
         div[i, j] = d
