@@ -292,7 +292,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       doc="nonlinear solver of the momentum balance: picard = red-black "
                           "line sweeps; mevp, aevp = modified / adaptive EVP "
                           "(taichi_ice/solvers.py)"),
-        "evp_iterations": Key(int, 500, "", lo=1, hi=100000,
+        "evp_iterations": Key(int, 5000, "", lo=1, hi=100000,
                               doc="most mevp / aevp iterations per half-step"),
         "evp_alpha": Key(float, 300.0, "", lo=1.0, hi=1e6,
                          doc="mevp: alpha = beta (stability needs alpha beta >> the "

@@ -43,7 +43,8 @@ PHASES = ("p2g", "momentum", "g2p", "drift", "sort", "density", "thickness")
 TABLE_N = {"cpu": (1e4, 1e5, 1e6, 1e7), "gpu": (1e6, 1e7, 1e8)}
 
 
-def basin(particles: float, per_cell: int, p2g: str, deterministic: bool = False) -> dict:
+def basin(particles: float, per_cell: int, p2g: str, deterministic: bool = False,
+          method: str = "picard") -> dict:
     cells = max(16, int(round(math.sqrt(particles / per_cell ** 2))))
     dx = 1000.0
     return load_case({
@@ -55,7 +56,7 @@ def basin(particles: float, per_cell: int, p2g: str, deterministic: bool = False
         "ice": {"thickness": 0.5, "concentration": 1.0},
         "wind": {"speed": 10.0, "direction": 240.0},
         "physics": {"coriolis": 1.46e-4},
-        "solver": {"p2g": p2g, "deterministic": deterministic},
+        "solver": {"p2g": p2g, "deterministic": deterministic, "method": method},
     })
 
 
@@ -95,7 +96,7 @@ def phase_calls(m: Model, first: bool) -> dict:
 
 def measure(args) -> tuple[dict, Model]:
     state = backend.init(args.arch, args.fp, threads=args.threads)
-    cfg = basin(args.particles, args.per_cell, args.p2g)
+    cfg = basin(args.particles, args.per_cell, args.p2g, method=args.method)
     m = Model(cfg)
     for _ in range(args.warm):
         m.step()
@@ -318,6 +319,8 @@ def main() -> None:
     ap.add_argument("--warm", type=int, default=3, help="untimed steps first")
     ap.add_argument("--per-cell", type=int, default=2, help="n for n x n particles per cell")
     ap.add_argument("--p2g", default="auto", choices=("auto", "atomic", "serial", "tiles"))
+    ap.add_argument("--method", default="picard", choices=("picard", "mevp", "aevp"),
+                    help="momentum solver (solver.method)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--table", action="store_true", help="sweep N (--sizes) and print a table")
     ap.add_argument("--sizes", help="comma-separated N for --table")

@@ -1,0 +1,183 @@
+"""Convergence study of the momentum solvers (issue 16): the box of compact ice under a
+moving cyclone, at several resolutions, each method against a tightly converged
+reference, side by side in one process.
+
+    python tools/solver_study.py [--sizes 16000,8000] [--hours 12] [--arch cpu]
+                                 [--out DIR]
+
+The box: 512 x 512 km, closed, 0.3 m of compact ice (N = 1), Hibler's strength with the
+proportional cap, the Hunke (2001) wind (a cyclone that moves across the box), no current,
+dt = 600 s.  The reference is aevp iterated to a relative residual of --ref-tolerance in
+every solve.  For each resolution and method the table gives the mean and largest
+iterations per half-step, the solves that missed their tolerance, the wall time, and the
+velocity's relative L2 distance to the reference at the half-way time and at the end.
+A second part iterates one half-step of the spun-up box with each method and records the
+residual (force, N/m2, and velocity, m/s) and the velocity error against iteration:
+``residual_<dx>.png``.  Results go to DIR/solver_study.json and the tables to stdout.
+"""
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")
+os.environ.setdefault("TI_LOG_LEVEL", "warn")
+
+from taichi_ice import backend, solvers  # noqa: E402
+from taichi_ice.config import load_case  # noqa: E402
+from taichi_ice.model import Model  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+# (label, solver overrides)
+CANDIDATES = (
+    ("picard, 2 iterations (the old default)", ["solver.method='picard'",
+                                                "solver.tolerance=0", "solver.iterations=2"]),
+    ("picard, tol 0.1, at most 10",
+     ["solver.method='picard'", "solver.tolerance=0.1", "solver.iterations=10"]),
+    ("picard, tol 1e-2, at most 100", ["solver.method='picard'", "solver.tolerance=1e-2",
+                                       "solver.iterations=100"]),
+    ("mevp, tol 1e-2", ["solver.method='mevp'", "solver.tolerance=1e-2",
+                        "solver.evp_iterations=3000"]),
+    ("aevp, tol 0.1",
+     ["solver.method='aevp'", "solver.tolerance=0.1", "solver.evp_iterations=2000"]),
+    ("aevp, tol 1e-2", ["solver.method='aevp'", "solver.tolerance=1e-2",
+                        "solver.evp_iterations=3000"]),
+)
+
+
+def box(dx: float, hours: float, solver: list) -> dict:
+    return load_case(ROOT / "cases" / "box_hunke2001.toml", [
+        "domain.length_x=512000", "domain.length_y=512000", f"grid.dx={dx}",
+        "time.dt=600", f"time.duration={hours * 3600}", "ice.pattern='uniform'",
+        "ice.thickness=0.3", "ice.concentration=1.0", "current.speed=0",
+        "solver.residual_floor=0"] + solver)
+
+
+def velocity(m) -> np.ndarray:
+    return np.concatenate([m.grid.u.to_numpy().ravel(), m.grid.v.to_numpy().ravel()])
+
+
+def run(dx: float, hours: float, solver: list) -> dict:
+    m = Model(box(dx, hours, solver))
+    n = int(round(hours * 3600 / m.dt))
+    snaps, t0 = {}, time.perf_counter()
+    for k in range(1, n + 1):
+        m.step()
+        if k in (n // 2, n):
+            snaps[k] = velocity(m)
+    wall = time.perf_counter() - t0
+    st = m.solver_stats
+    return {"wall_seconds": wall, "iterations_mean": st["iterations"] / st["solves"],
+            "iterations_max": st["iterations_max"], "unconverged": st["unconverged"],
+            "solves": st["solves"], "relative_residual_max": st["relative_max"],
+            "velocity": snaps, "speed_max": float(np.abs(snaps[n]).max())}
+
+
+def half_step_history(dx: float, out: Path) -> dict:
+    """Residual and error against iteration in one half-step of the box spun up 6 h."""
+    from taichi_ice.kernels import evp
+    from taichi_ice.model import _begin_half_step
+    m = Model(box(dx, 6.0, ["solver.method='aevp'", "solver.tolerance=1e-2"]))
+    for _ in range(36):
+        m.step()
+    g, dt = m.grid, 0.5 * m.dt
+    m.update_forcing()
+    _begin_half_step(g, m.particles, m.law, m.phys)
+    start = {k: getattr(g, k).to_numpy() for k in ("u", "v", "s11", "s22", "s12")}
+
+    def iterate(method: str, n: int, every: int) -> list:
+        for k, a in start.items():
+            getattr(g, k).from_numpy(a)
+        f0, w0 = solvers.residuals(m, dt)
+        rows = [(0, 1.0, 1.0, velocity(m))]
+        picard = solvers.Picard.__new__(solvers.Picard)
+        picard.model = m
+        for k in range(1, n + 1):
+            if method == "picard":
+                picard._sweeps(dt, True)
+            else:
+                evp.stress(g, m.law, m.phys, dt, 300.0, method == "aevp", 5.0)
+                evp.velocity(g, m.phys, dt, 300.0, method == "aevp")
+            if k % every == 0:
+                f, w = solvers.residuals(m, dt)
+                rows.append((k, f / f0, w / w0, velocity(m)))
+        return rows
+    ref = iterate("aevp", 20000, 20000)[-1][3]
+    hist = {}
+    for method, n, every in (("picard", 400, 10), ("mevp", 4000, 100), ("aevp", 4000, 100)):
+        rows = iterate(method, n, every)
+        hist[method] = [(k, f, w, float(np.linalg.norm(u - ref) / np.linalg.norm(ref)))
+                        for k, f, w, u in rows]
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=100)
+    for idx, (method, rows) in enumerate(hist.items()):
+        k, colour = [r[0] for r in rows], f"C{idx}"
+        axes[0].semilogy(k, [r[1] for r in rows], color=colour, label=f"{method}: force")
+        axes[0].semilogy(k, [r[2] for r in rows], "--", color=colour,
+                         label=f"{method}: velocity")
+        axes[1].semilogy(k, [max(r[3], 1e-16) for r in rows], color=colour, label=method)
+    axes[0].set_xlabel("iteration")
+    axes[0].set_ylabel("residual / initial residual")
+    axes[1].set_xlabel("iteration")
+    axes[1].set_ylabel("velocity error (relative L2)")
+    axes[1].set_title("against 20 000 aevp iterations", fontsize=9)
+    for ax in axes:
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"one half-step of the box, {dx / 1000:g} km cells, after 6 h")
+    fig.tight_layout()
+    fig.savefig(out / f"residual_{int(dx)}.png")
+    plt.close(fig)
+    return hist
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="16000,8000")
+    ap.add_argument("--hours", type=float, default=12.0)
+    ap.add_argument("--arch", default="cpu", choices=backend.ARCHS)
+    ap.add_argument("--ref-tolerance", type=float, default=1e-6)
+    ap.add_argument("--out", default="runs/solver_study")
+    args = ap.parse_args()
+    backend.init(args.arch)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for dx in (float(s) for s in args.sizes.split(",")):
+        ref = run(dx, args.hours, ["solver.method='aevp'",
+                                   f"solver.tolerance={args.ref_tolerance}",
+                                   "solver.evp_iterations=50000"])
+        rows = {"reference": {k: v for k, v in ref.items() if k != "velocity"}}
+        print(f"\n### {dx / 1000:g} km cells ({int(512000 / dx)}^2), {args.hours:g} h; "
+              f"reference: aevp to {args.ref_tolerance:g} ({ref['iterations_mean']:.0f} "
+              f"iterations a half-step, {ref['wall_seconds']:.1f} s, max speed "
+              f"{ref['speed_max']:.3f} m/s)\n", flush=True)
+        print("| method | iterations mean / max | unconverged solves | wall s | error at "
+              f"{args.hours / 2:g} h | error at {args.hours:g} h | wall / reference |")
+        print("|---|---|---|---|---|---|---|", flush=True)
+        for label, solver in CANDIDATES:
+            r = run(dx, args.hours, solver)
+            err = {k: float(np.linalg.norm(v - ref["velocity"][k])
+                            / np.linalg.norm(ref["velocity"][k]))
+                   for k, v in r["velocity"].items()}
+            (half, end) = (err[k] for k in sorted(err))
+            rows[label] = {**{k: v for k, v in r.items() if k != "velocity"},
+                           "error_half": half, "error_end": end}
+            print(f"| {label} | {r['iterations_mean']:.1f} / {r['iterations_max']} | "
+                  f"{r['unconverged']} of {r['solves']} | {r['wall_seconds']:.1f} | "
+                  f"{100 * half:.2f} % | {100 * end:.2f} % | "
+                  f"{r['wall_seconds'] / ref['wall_seconds']:.2f} |", flush=True)
+        rows["history"] = half_step_history(dx, out)
+        results[str(int(dx))] = rows
+    (out / "solver_study.json").write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
