@@ -86,12 +86,6 @@ def _begin_half_step(g: ti.template(), p: ti.template(), law: ti.template(),
     momentum.save_old_stage(g)
 
 
-# the line sweeps, one kernel per direction with the colour as an argument (used by the
-# solvers and tools/bench.py)
-_u_lines = momentum.solve_u_lines                           # Eq. 10, 12-13
-_v_lines = momentum.solve_v_lines                           # Eq. 11-13
-
-
 @ti.kernel
 def _end_half_step(g: ti.template(), p: ti.template(), phys: ti.template(), dt: float):
     transfer.g2p_stage(g, p)                                # Eq. 14-15
@@ -140,33 +134,6 @@ def _uniform_wind(g: ti.template(), wu: float, wv: float):
         g.wind_u[i, j] = wu
     for i, j in g.wind_v:
         g.wind_v[i, j] = wv
-
-
-def new_solver_stats() -> dict:
-    """Counters of the momentum solves (kept in checkpoints): totals over the run and a
-    window since the last output record (:func:`take_window`)."""
-    window = {"solves": 0, "iterations_max": 0, "relative_max": 0.0, "residual_max": 0.0,
-              "unconverged": 0}
-    return {"solves": 0, "iterations": 0, "iterations_max": 0, "relative_max": 0.0,
-            "residual_max": 0.0, "unconverged": 0, "window": window}
-
-
-def record_solve(stats: dict, res) -> None:
-    """Add one :class:`taichi_ice.solvers.SolveResult` to ``stats``."""
-    for d in (stats, stats["window"]):
-        d["solves"] += 1
-        d["iterations_max"] = max(d["iterations_max"], res.iterations)
-        d["relative_max"] = max(d["relative_max"], res.relative)
-        d["residual_max"] = max(d["residual_max"], res.final)
-        d["unconverged"] += 0 if res.converged else 1
-    stats["iterations"] += res.iterations
-
-
-def take_window(stats: dict) -> dict:
-    """The window's counters, which start again from zero."""
-    window = stats["window"]
-    stats["window"] = {k: type(v)(0) for k, v in window.items()}
-    return window
 
 
 class Model:
@@ -222,7 +189,7 @@ class Model:
         self.law = rheology.make_strength(self.phys)
         self.dt = cfg["time"]["dt"]
         self.solver = None                      # set below when the momentum is solved
-        self.solver_stats = new_solver_stats()
+        self.solver_stats = solvers.new_stats()
         self.last_unconverged = None            # the newest solve that did not converge
         self.reorder_interval = cfg["solver"]["reorder_interval"]
         self.time = 0.0
@@ -458,7 +425,7 @@ class Model:
             launch(_begin_half_step, g, p, law, phys)       # P2G
         if self.solver is not None:                         # the momentum balance
             res = self.solver.solve(dt, first)
-            record_solve(self.solver_stats, res)
+            solvers.record(self.solver_stats, res)
             if not res.converged:
                 self.last_unconverged = res
         if self.eulerian:                                   # h, N advected, ridging cap

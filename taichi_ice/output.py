@@ -62,14 +62,14 @@ FIELD_VARS.update(OCEAN_VARS)
 # per output record, over the momentum solves since the record before (taichi_ice/solvers.py)
 SOLVER_VARS = {
     "solver_iterations": ("1", "most iterations of a momentum solve since the previous "
-                               "record", "", {"dtype": "i4"}),
+                               "record", ""),
     "solver_residual": ("1", "largest final residual norm of a momentum solve since the "
-                             "previous record, relative to its initial residual", "",
-                        {"dtype": "f8"}),
+                             "previous record, relative to its initial residual", ""),
     "solver_unconverged": ("1", "momentum solves since the previous record that did not "
-                                "reach solver.tolerance or solver.residual_floor", "",
-                           {"dtype": "i4"}),
+                                "reach solver.tolerance or solver.residual_floor", ""),
 }
+SOLVER_DTYPES = {"solver_iterations": "i4", "solver_residual": "f8",
+                 "solver_unconverged": "i4"}
 
 PARTICLE_VARS = {
     "x": ("m", "particle x position", "projection_x_coordinate"),
@@ -167,16 +167,10 @@ def solver_record(model) -> dict:
     again), for :meth:`FieldSeries.append`."""
     if not solver_names(model):
         return {}
-    from .model import take_window
+    from .solvers import take_window
     w = take_window(model.solver_stats)
     return {"solver_iterations": w["iterations_max"], "solver_residual": w["relative_max"],
             "solver_unconverged": w["unconverged"]}
-
-
-def _solver_attrs(name: str) -> dict:
-    a = _attrs(SOLVER_VARS[name])
-    a.pop("dtype")
-    return a
 
 
 def field_names(model) -> tuple:
@@ -493,8 +487,8 @@ class FieldSeries:
                 a["coordinates"] = "lat lon"
             var.setncatts(a)
         for name in self.scalars:
-            var = nc.createVariable(name, SOLVER_VARS[name][3]["dtype"], ("time",))
-            var.setncatts(_solver_attrs(name))
+            var = nc.createVariable(name, SOLVER_DTYPES[name], ("time",))
+            var.setncatts(_attrs(SOLVER_VARS[name]))
         self._add_records(nc)
 
     def _add_records(self, nc) -> None:
@@ -523,9 +517,8 @@ class FieldSeries:
         dims = ("time",) + self.dims
         data = {k: (dims, np.stack(self.records[k]), self._var_attrs(FIELD_VARS[k]))
                 for k in self.names}
-        data.update({k: (("time",), np.asarray(self.records[k],
-                                               dtype=SOLVER_VARS[k][3]["dtype"]),
-                         _solver_attrs(k)) for k in self.scalars})
+        data.update({k: (("time",), np.asarray(self.records[k], dtype=SOLVER_DTYPES[k]),
+                         _attrs(SOLVER_VARS[k])) for k in self.scalars})
         data.update({k: v for k, v in self.static.items()
                      if not (self.geographic and k in ("lon", "lat"))})
         coords = {"time": ("time", np.array(self.times), dict(self.time_attrs))}

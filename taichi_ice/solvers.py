@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import taichi as ti
 
-from .kernels import momentum, rheology
+from .kernels import evp, momentum, rheology
 
 
 @ti.kernel
@@ -55,6 +55,33 @@ class SolveResult:
     def relative(self) -> float:
         """Final over initial residual (0 when the solve started at F = 0)."""
         return self.final / self.initial if self.initial > 0.0 else 0.0
+
+
+def new_stats() -> dict:
+    """Counters of the momentum solves (kept in checkpoints): totals over the run and a
+    window since the last output record (:func:`take_window`)."""
+    window = {"solves": 0, "iterations_max": 0, "relative_max": 0.0, "residual_max": 0.0,
+              "unconverged": 0}
+    return {"solves": 0, "iterations": 0, "iterations_max": 0, "relative_max": 0.0,
+            "residual_max": 0.0, "unconverged": 0, "window": window}
+
+
+def record(stats: dict, res) -> None:
+    """Add one :class:`SolveResult` to ``stats``."""
+    for d in (stats, stats["window"]):
+        d["solves"] += 1
+        d["iterations_max"] = max(d["iterations_max"], res.iterations)
+        d["relative_max"] = max(d["relative_max"], res.relative)
+        d["residual_max"] = max(d["residual_max"], res.final)
+        d["unconverged"] += 0 if res.converged else 1
+    stats["iterations"] += res.iterations
+
+
+def take_window(stats: dict) -> dict:
+    """The window's counters, which start again from zero."""
+    window = stats["window"]
+    stats["window"] = {k: type(v)(0) for k, v in window.items()}
+    return window
 
 
 def residuals(model, dt: float) -> tuple[float, float]:
@@ -137,7 +164,6 @@ class Evp:
         g.evp_alpha = ti.field(float, (g.nx, g.ny))
 
     def solve(self, dt: float, first: bool) -> SolveResult:
-        from .kernels import evp
         m = self.model
         g = m.grid
         r0 = residual(m, dt)
