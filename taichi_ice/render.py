@@ -4,8 +4,8 @@
 (Fig. 3 of the paper); ``profile.png``: for a ridging case (drag along x, no Coriolis),
 the width-averaged thickness at several times against the analytic ridge of Eq. (21)
 (Fig. 2); ``shear.png``: the maximum shear strain rate at the last output time, on a
-log scale (linear kinematic features).  With particle data (in memory or ``particles.nc``): ``particles_thickness.png``
-and ``particles_concentration.png``, splatted in Taichi (:mod:`taichi_ice.splat`) at exactly
+log scale (linear kinematic features).  With particle data (in memory or
+``particles.nc``): ``particles_thickness.png`` and ``particles_concentration.png``, splatted in Taichi (:mod:`taichi_ice.splat`) at exactly
 the image's pixel size, and ``particles_*_figure.png``, the same picture on axes in km with
 a colour bar.
 """
@@ -52,6 +52,14 @@ def map_axes(ds):
     return ds["x"].values / 1000.0, ds["y"].values / 1000.0, "x (km)", "y (km)", "equal"
 
 
+def land_overlay(ax, ds, x, y) -> None:
+    """Land cells of a map in the one land colour (none when the grid has no land)."""
+    if "land_mask" in ds and int(ds["land_mask"].max()) > 0:
+        land = ds["land_mask"].values
+        ax.pcolormesh(x, y, np.where(land > 0, 1.0, np.nan), shading="nearest",
+                      cmap=matplotlib.colors.ListedColormap([LAND]), vmin=0.0, vmax=1.0)
+
+
 def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
     x, y, xlabel, ylabel, aspect = map_axes(ds)
     h = ds["thickness"].isel(time=index).values
@@ -63,10 +71,7 @@ def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
     ice = conc > 1e-3
     pc = ax.pcolormesh(x, y, np.where(ice, h, np.nan), shading="nearest", cmap="viridis",
                        vmin=0.0, vmax=vmax)
-    if "land_mask" in ds and int(ds["land_mask"].max()) > 0:
-        land = ds["land_mask"].values
-        ax.pcolormesh(x, y, np.where(land > 0, 1.0, np.nan), shading="nearest",
-                      cmap=matplotlib.colors.ListedColormap([LAND]), vmin=0.0, vmax=1.0)
+    land_overlay(ax, ds, x, y)
     fig.colorbar(pc, ax=ax, label="mean ice thickness (m); grey: open water, tan: land")
     step = max(1, int(round(max(len(x), len(y)) / 25)))
     sl = (slice(None, None, step), slice(None, None, step))
@@ -94,10 +99,7 @@ def shear_map(ds, index: int, path: Path, title: str = "") -> Path:
     norm = matplotlib.colors.LogNorm(vmin=top * 1e-3, vmax=top)
     pc = ax.pcolormesh(x, y, np.clip(vals, top * 1e-3, None), shading="nearest",
                        cmap="magma", norm=norm)
-    if "land_mask" in ds and int(ds["land_mask"].max()) > 0:
-        land = ds["land_mask"].values
-        ax.pcolormesh(x, y, np.where(land > 0, 1.0, np.nan), shading="nearest",
-                      cmap=matplotlib.colors.ListedColormap([LAND]), vmin=0.0, vmax=1.0)
+    land_overlay(ax, ds, x, y)
     fig.colorbar(pc, ax=ax, label="maximum shear strain rate (1/s); grey: open water")
     t = float(seconds(ds)[index])
     ax.set_title(f"{title}  shear, t = {t / 3600:.2f} h")

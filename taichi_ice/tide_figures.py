@@ -15,8 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .render import map_axes, save_map, seconds  # noqa: E402
-from .splat import LAND  # noqa: E402
+from .render import land_overlay, map_axes, save_map, seconds  # noqa: E402
 from .tide import channel_amplitude, fit_amplitude  # noqa: E402
 
 
@@ -67,11 +66,10 @@ def channel_figure(fit: dict, cfg: dict, path: Path) -> Path:
 
 
 def _land(ax, ds, x, y):
+    """The land of :func:`render.land_overlay` with its coastline drawn."""
+    land_overlay(ax, ds, x, y)
     if "land_mask" in ds and int(ds["land_mask"].max()) > 0:
-        land = ds["land_mask"].values
-        ax.pcolormesh(x, y, np.where(land > 0, 1.0, np.nan), shading="nearest",
-                      cmap=matplotlib.colors.ListedColormap([LAND]), vmin=0.0, vmax=1.0)
-        ax.contour(x, y, land, levels=[0.5], colors="k", linewidths=0.6)
+        ax.contour(x, y, ds["land_mask"].values, levels=[0.5], colors="k", linewidths=0.6)
 
 
 def sea_level_map(ds, path: Path, title: str = "") -> Path:
