@@ -84,10 +84,9 @@ def phase_calls(m: Model, first: bool) -> dict:
     """The half-step as one callable per phase (the fused kernels do the same work)."""
     g, p, law, phys = m.grid, m.particles, m.law, m.phys
     dt = 0.5 * m.dt
-
-    def momentum():                     # the model's own solver, stopped as in a run
-        m.solver.solve(dt, first)
-    return {"p2g": lambda: _p2g(g, p, law, phys), "momentum": momentum,
+    # momentum: the model's own solver, stopped as in a run
+    return {"p2g": lambda: _p2g(g, p, law, phys),
+            "momentum": lambda: m.solver.solve(dt, first),
             "g2p": lambda: transfer.g2p(g, p), "drift": lambda: transfer.drift(g, p, dt),
             "sort": lambda: sph.bin_particles(g, p),
             "density": lambda: sph.density(g, p, phys),

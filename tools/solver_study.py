@@ -95,14 +95,14 @@ def half_step_history(dx: float, out: Path) -> dict:
             getattr(g, k).from_numpy(a)
         f0, w0 = solvers.residuals(m, dt)
         rows = [(0, 1.0, 1.0, velocity(m))]
-        picard = solvers.Picard.__new__(solvers.Picard)
-        picard.model = m
+        picard = solvers.Picard(m)                  # sweeps of this model's grid
         for k in range(1, n + 1):
             if method == "picard":
                 picard._sweeps(dt, True)
             else:
-                evp.stress(g, m.law, m.phys, dt, 300.0, method == "aevp", 5.0)
-                evp.velocity(g, m.phys, dt, 300.0, method == "aevp")
+                alpha, adaptive = m.solver.alpha, method == "aevp"
+                evp.stress(g, m.law, m.phys, dt, alpha, adaptive, m.solver.alpha_min)
+                evp.velocity(g, m.phys, dt, alpha, adaptive)
             if k % every == 0:
                 f, w = solvers.residuals(m, dt)
                 rows.append((k, f / f0, w / w0, velocity(m)))
