@@ -109,13 +109,20 @@ def _mass_error(summary: dict) -> float:
 
 
 # -- the cases -------------------------------------------------------------------------
+def _slotted_methods(quick: bool) -> dict:
+    """The slotted cylinder's runs, name -> overrides (--quick leaves out the forward
+    drift: in CI every run costs its kernels' compilation)."""
+    methods = {"particles": [], "particles_midpoint": ['particles.drift="midpoint"'],
+               "upwind": METHODS["upwind"], "van Leer": METHODS["van Leer"]}
+    if quick:
+        del methods["particles"]
+    return methods
+
+
 def slotted_cylinder(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """Zalesak's slotted cylinder after one revolution: the exact answer is the start."""
     over = []                       # cheap already: the cost is compiling the kernels
-    methods = {"particles": [], "particles_midpoint": ['particles.drift="midpoint"'],
-               "upwind": METHODS["upwind"], "van Leer": METHODS["van Leer"]}
-    if quick:                   # CI: every run costs its kernels' compilation
-        del methods["particles"]
+    methods = _slotted_methods(quick)
     fields = {}
     worst = 0.0
     for name, extra in methods.items():
@@ -271,17 +278,19 @@ def ridging(quick: bool, out: Path, res: dict, figs: dict) -> None:
 
 
 def vulkan(quick: bool, out: Path, res: dict, figs: dict) -> None:
-    """The quick slotted cylinder (both transports) on vulkan against this process's
-    cpu runs, through the command line (one backend per process)."""
+    """The slotted cylinder (the first particle run and van Leer, as slotted_cylinder
+    ran them) on vulkan against this process's cpu runs, through the command line (one
+    backend per process)."""
     import xarray as xr
     worst = 0.0
-    for name in ("particles", "van Leer"):
+    methods = _slotted_methods(quick)
+    for name in (next(iter(methods)), "van Leer"):
         ref = out / "runs" / f"slotted_{_slug(name)}"
         again = out / "runs" / f"vulkan_slotted_{_slug(name)}"
         cmd = [sys.executable, "-m", "taichi_ice", "run", str(CASES / "slotted_cylinder.toml"),
                "--arch", "vulkan", "--fp", "f64", "--quiet", "--out", str(again),
                "--set", "output.pictures=false"]
-        for o in METHODS[name]:
+        for o in methods[name]:
             cmd += ["--set", o]
         subprocess.run(cmd, check=True, cwd=ROOT)
         with xr.open_dataset(ref / "fields.nc") as a, xr.open_dataset(again / "fields.nc") as b:
