@@ -288,10 +288,23 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             doc="cross-isobar turning of the surface wind"),
     },
     "solver": {
-        "method": Key(str, "picard", choices=("picard", "mevp", "aevp"),
+        "method": Key(str, "picard", choices=("picard", "jfnk", "mevp", "aevp"),
                       doc="nonlinear solver of the momentum balance: picard = red-black "
-                          "line sweeps; mevp, aevp = modified / adaptive EVP "
-                          "(taichi_ice/solvers.py)"),
+                          "line sweeps; jfnk = Jacobian-free Newton-Krylov; mevp, aevp = "
+                          "modified / adaptive EVP (taichi_ice/solvers.py)"),
+        "jfnk_iterations": Key(int, 100, "", lo=1, hi=10000,
+                               doc="most jfnk Newton steps per half-step"),
+        "jfnk_krylov": Key(int, 30, "", lo=1, hi=500,
+                           doc="jfnk: most FGMRES iterations per Newton step (its "
+                               "restart length)"),
+        "jfnk_sweeps": Key(int, 2, "", lo=1, hi=100,
+                           doc="jfnk: zebra line-sweep iterations of the Picard matrix "
+                               "per application of the preconditioner"),
+        "jfnk_picard": Key(int, 1000, "", lo=0, hi=100000,
+                           doc="jfnk: most Picard iterations before the first Newton step"),
+        "jfnk_newton_start": Key(float, 0.1, "", lo=0.0, hi=1.0,
+                                 doc="jfnk: Newton starts once Picard has brought the "
+                                     "residual to this fraction of its initial value"),
         "evp_iterations": Key(int, 5000, "", lo=1, hi=100000,
                               doc="most mevp / aevp iterations per half-step"),
         "evp_alpha": Key(float, 300.0, "", lo=1.0, hi=1e6,
@@ -309,7 +322,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                          doc="a solve has converged when its residual norm is at most "
                              "this fraction of the residual it started from (0: run "
                              "solver.iterations unchecked)"),
-        "residual_floor": Key(float, 1e-6, "N/m2", lo=0.0, hi=1e3,
+        "residual_floor": Key(float, 1e-8, "m/s", lo=0.0, hi=1.0,
                               doc="a residual norm at most this has converged whatever it "
                                   "started from (ice at rest starts at 0)"),
         "stop_unconverged": Key(bool, False, doc="stop the run (exit 3) at the first "

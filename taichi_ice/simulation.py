@@ -258,7 +258,7 @@ class Simulation:
         res, cfg = m.last_unconverged, self.cfg["solver"]
         what = (f"step {m.steps} (t = {m.time:g} s): the {m.solver.name} momentum solve did "
                 f"not converge in {res.iterations} iterations (residual {res.final:.3g} "
-                f"N/m2, {res.relative:.3g} of its initial {res.initial:.3g}; "
+                f"m/s, {res.relative:.3g} of its initial {res.initial:.3g}; "
                 f"solver.tolerance = {cfg['tolerance']:g}, solver.residual_floor = "
                 f"{cfg['residual_floor']:g})")
         if cfg["stop_unconverged"]:

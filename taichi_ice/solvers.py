@@ -5,14 +5,22 @@ Every half-step solves the backward-Euler momentum balance on the C-grid,
 itself.  A solver is an object with ``solve(dt, first) -> SolveResult``; the model's
 half-step calls it between P2G and G2P and knows nothing else of it.
 
-**The residual** (:func:`residual`, one kernel: the viscosities of the current velocity,
+**The residual** (:func:`residuals`, one kernel: the viscosities of the current velocity,
 then :func:`taichi_ice.kernels.momentum.residual_stage`) is ``F`` on every water face with
-ice mass, both components, in the discretisation the line sweeps solve, as a force per
-unit area (N/m2).  Its norm is the root mean square over those faces,
-``||F|| = sqrt(sum F^2 / n)``.  A solve has converged when
-``||F(U_k)|| <= solver.tolerance * ||F(U_0)||`` (U_0: the velocity the half-step starts
-from, under its new forcing and ice) or ``||F(U_k)|| <= solver.residual_floor`` (ice at
-rest and unforced starts at F = 0: the relative test alone could never pass).
+ice mass, both components, in the discretisation the line sweeps solve: the row
+``r = a U_w + b U + c U_e - d`` with every term at the velocity being tested.  Two norms,
+root mean squares over those faces: the force ``||F|| = sqrt(sum (r/dt)^2 / n)`` (N/m2)
+and the scaled residual ``||D^-1 F|| = sqrt(sum (r/b)^2 / n)`` (m/s; b the row's
+diagonal: the velocity change that would zero that row alone).  **The stopping test uses
+the scaled one**: a solve has converged when ``||D^-1 F(U_k)|| <= solver.tolerance *
+||D^-1 F(U_0)||`` (U_0: the velocity the half-step starts from, under its new forcing and
+ice) or ``<= solver.residual_floor`` (ice at rest and unforced starts at F = 0: the
+relative test alone could never pass).  Where the viscosities sit at their cap the rows'
+diagonals are 1e4-1e5 times the inertia, and the force norm is then set by velocity
+errors of 1e-7 m/s in those stiff rows: measured on the Arctic at 25 km, 6000 aEVP
+iterations left the force residual where it started (0.045 N/m2) although their
+velocity was within 0.8 % of 3000 Picard iterations', while the scaled norm had fallen
+45-fold; the relative tests of the two norms disagree by that much.
 
 ``picard``: the red-black line sweeps (Lemieux & Tremblay 2009's Picard/LSOR):
 ``A(U_k) U_{k+1} = b(U_k)``, one zebra sweep of x-lines and y-lines per iteration, each
@@ -23,6 +31,9 @@ one residual before the first.  With ``solver.tolerance = 0`` the iterations are
 checked: exactly ``solver.iterations`` of them (viscosities + 4 sweeps each), the
 residual measured before and after.
 
+``jfnk``: Newton's method with FGMRES, the line sweeps as its preconditioner
+(:class:`Jfnk`, kernels/krylov.py).
+
 ``mevp`` and ``aevp``: the modified and adaptive EVP pseudo-time iterations
 (:class:`Evp`, kernels/evp.py): no line recurrence, two kernels per iteration, each
 parallel over cells or faces -- the GPU candidate; many cheap iterations.
@@ -31,21 +42,23 @@ parallel over cells or faces -- the GPU candidate; many cheap iterations.
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import taichi as ti
 
-from .kernels import evp, momentum, rheology
+from . import backend
+from .kernels import evp, krylov, momentum, rheology
 
 
 @ti.kernel
 def _residual(g: ti.template(), law: ti.template(), phys: ti.template(), dt: float):
     rheology.viscosities_stage(g, law, phys)                 # Eq. 2-5 at the current U
-    momentum.residual_stage(g, phys, dt, g.residual_out)
+    momentum.residual_stage(g, phys, dt, g.residual_out, g.u, g.v, False)
 
 
 @dataclass
 class SolveResult:
-    """One momentum solve: iterations taken, the residual norm before and after (N/m2),
-    and whether it met the tolerance or the floor."""
+    """One momentum solve: iterations taken, the scaled residual norm before and after
+    (m/s), and whether it met the tolerance or the floor."""
     iterations: int
     initial: float
     final: float
@@ -98,8 +111,8 @@ def residuals(model, dt: float) -> tuple[float, float]:
 
 
 def residual(model, dt: float) -> float:
-    """||F|| (N/m2, :func:`residuals`)."""
-    return residuals(model, dt)[0]
+    """The stopping test's norm: ||D^-1 F|| (m/s, :func:`residuals`)."""
+    return residuals(model, dt)[1]
 
 
 class Picard:
@@ -179,7 +192,165 @@ class Evp:
         return SolveResult(k, r0, r, r <= target)
 
 
-METHODS = {"picard": Picard, "mevp": lambda m: Evp(m, False),
+class Jfnk:
+    """Jacobian-free Newton-Krylov (Knoll & Keyes 2004; Lemieux et al. 2010; Losch et
+    al. 2014), iterated until the residual meets the tolerance or
+    ``solver.jfnk_iterations`` Newton steps (kernels/krylov.py).
+
+    * ``solver.jfnk_picard`` Picard iterations first (Newton's basin of attraction is
+      small far from the solution; Lemieux et al. start the same way);
+    * Newton step ``J(U_k) dU = -F(U_k)``, solved inexactly by FGMRES (restart
+      ``solver.jfnk_krylov``; flexible because the preconditioner is not a fixed
+      matrix) to ``||J dU + F|| <= eta_k ||F||``, with Eisenstat & Walker's (1996) second
+      forcing term ``eta_k = 0.9 (||F_k|| / ||F_{k-1}||)^2`` and its safeguard, kept in
+      [0.1, 0.99] -- but never tighter than the Newton tolerance needs;
+    * ``J z ~ (F(U_k + e z) - F(U_k)) / e`` with ``e = sqrt(eps_mach) (1 + ||U_k||) /
+      ||z||``: one evaluation of F, viscosities included, per Krylov iteration;
+    * right preconditioner: ``solver.jfnk_sweeps`` zebra line sweeps of the Picard
+      matrix, ``A(U_k) z = v`` from z = 0 -- the kernels of ``picard``;
+    * backtracking line search: ``U_k + lam dU``, lam halved (at most 4 times) until
+      ``||F||`` falls; a step that finds no decrease falls back to one Picard iteration.
+
+    Launches per Krylov iteration: 1 + 4 ``jfnk_sweeps`` (preconditioner) + 1 (J z) + 1
+    (its norm) + 2 (Gram-Schmidt twice) + 1; per Newton step 3 more and one F per
+    line-search trial.  ``iterations`` of a solve are Newton steps (Picard ones
+    included); :attr:`krylov_iterations` counts the Krylov ones."""
+
+    name = "jfnk"
+    LINE_SEARCH = 4
+    FALLBACK = 10
+
+    def __init__(self, model):
+        s = model.cfg["solver"]
+        self.model = model
+        self.tolerance, self.floor = s["tolerance"], s["residual_floor"]
+        self.max_iterations = s["jfnk_iterations"]
+        self.krylov = s["jfnk_krylov"]
+        self.sweeps = s["jfnk_sweeps"]
+        self.picard_start = s["jfnk_picard"]
+        self.newton_start = s["jfnk_newton_start"]
+        self.picard = Picard(model)
+        self.krylov_iterations = 0
+        g = model.grid
+        m = self.krylov
+        uf, vf = (g.nx + 1, g.ny), (g.nx, g.ny + 1)
+        self.vu, self.vv = ti.field(float, (m + 1,) + uf), ti.field(float, (m + 1,) + vf)
+        self.zu, self.zv = ti.field(float, (m,) + uf), ti.field(float, (m,) + vf)
+        (self.uk, self.fu, self.wu, self.pu, self.ru, self.du) = (
+            ti.field(float, uf) for _ in range(6))
+        (self.vk, self.fv, self.wv, self.pv, self.rv, self.dv) = (
+            ti.field(float, vf) for _ in range(6))
+        self.partial = ti.field(float, (m + 2, g.nx + 1))
+        self.h = ti.field(float, m + 2)
+        self.coef = ti.field(float, m + 1)
+        fp = np.float32 if backend.current().get("fp") == "f32" else np.float64
+        self.sqrt_eps = math.sqrt(float(np.finfo(fp).eps))
+
+    def _norm(self, au, av, bu=None, bv=None) -> float:
+        g = self.model.grid
+        self.model._launch(krylov.dot, g, au, av, au if bu is None else bu,
+                           av if bv is None else bv, self.partial, self.h)
+        return math.sqrt(max(float(self.h[0]), 0.0))
+
+    def _evaluate(self, dt: float) -> tuple[float, float]:
+        """F(U) into fu, fv: (the residual's norm as :func:`residual`, ||F||_2)."""
+        m = self.model
+        m._launch(krylov.evaluate, m.grid, m.law, m.phys, dt, self.fu, self.fv)
+        _, nu, _, nv, wu, wv = (float(x) for x in m.grid.residual_out.to_numpy())
+        r = math.sqrt((wu + wv) / (nu + nv)) if nu + nv > 0 else 0.0
+        return r, self._norm(self.fu, self.fv)
+
+    def _fgmres(self, dt: float, fnorm: float, eta: float) -> int:
+        """dU with ||J dU + F|| <= eta ||F|| (or the Krylov dimension used up) into du,
+        dv; returns the Krylov iterations."""
+        m, g = self.model, self.model.grid
+        launch = m._launch
+        launch(krylov.set_basis, g, self.vu, self.vv, 0, self.fu, self.fv, -1.0 / fnorm)
+        unorm = self._norm(self.uk, self.vk)
+        H = np.zeros((self.krylov + 1, self.krylov))
+        y, k = np.zeros(0), 0
+        for k in range(1, self.krylov + 1):
+            j = k - 1
+            launch(krylov.start_preconditioner, g, self.vu, self.vv, j, self.ru, self.rv,
+                   self.pu, self.pv)
+            for _ in range(self.sweeps):
+                for parity in (0, 1):
+                    launch(krylov.precondition_u_lines, g, m.phys, dt, parity, self.pu,
+                           self.pv, self.ru)
+                for parity in (0, 1):
+                    launch(krylov.precondition_v_lines, g, m.phys, dt, parity, self.pu,
+                           self.pv, self.rv)
+            znorm = self._norm(self.pu, self.pv)
+            if not znorm > 0.0:
+                break
+            e = self.sqrt_eps * (1.0 + unorm) / znorm
+            launch(krylov.jacobian_times, g, m.law, m.phys, dt, e, j, self.pu, self.pv,
+                   self.zu, self.zv, self.uk, self.vk, self.fu, self.fv, self.wu, self.wv)
+            for _ in range(2):                       # classical Gram-Schmidt, twice
+                launch(krylov.orthogonalise, g, self.vu, self.vv, k, self.wu, self.wv,
+                       self.partial, self.h)
+                h = self.h.to_numpy()
+                H[:k, j] += h[:k]
+            hn = math.sqrt(max(float(h[k]), 0.0))
+            H[k, j] = hn
+            rhs = np.zeros(k + 1)
+            rhs[0] = fnorm
+            y = np.linalg.lstsq(H[:k + 1, :k], rhs, rcond=None)[0]
+            lin = float(np.linalg.norm(rhs - H[:k + 1, :k] @ y))
+            if lin <= eta * fnorm or not hn > 0.0 or k == self.krylov:
+                break
+            launch(krylov.set_basis, g, self.vu, self.vv, k, self.wu, self.wv, 1.0 / hn)
+        self.coef.from_numpy(np.concatenate([y, np.zeros(self.krylov + 1 - len(y))]))
+        launch(krylov.combine, g, self.zu, self.zv, len(y), self.coef, self.du, self.dv)
+        return k
+
+    def solve(self, dt: float, first: bool) -> SolveResult:
+        m, g = self.model, self.model.grid
+        r0 = residual(m, dt)
+        target = max(self.tolerance * r0, self.floor)
+        r, k = r0, 0
+        start = max(target, self.newton_start * r0)
+        while not r <= start and k < self.picard_start:
+            self.picard._sweeps(dt, first)
+            k += 1
+            r = residual(m, dt)
+        if r <= target:
+            return SolveResult(k, r0, r, True)
+        r, fnorm = self._evaluate(dt)
+        eta, fprev = 0.5, None
+        newton = 0
+        while not r <= target and newton < self.max_iterations:
+            if fprev is not None:                    # Eisenstat & Walker, choice 2
+                e_new = 0.9 * (fnorm / fprev) ** 2
+                safe = 0.9 * eta ** 2
+                eta = max(e_new, safe) if safe > 0.1 else e_new
+                eta = min(max(eta, 0.1), 0.99)
+            eta = max(eta, 0.5 * target / max(r, 1e-300))     # no oversolving at the end
+            m._launch(krylov.keep_velocity, g, self.uk, self.vk)
+            self.krylov_iterations += self._fgmres(dt, fnorm, min(eta, 0.99))
+            lam, accepted = 1.0, False
+            for _ in range(self.LINE_SEARCH + 1):
+                m._launch(krylov.axpy_velocity, g, self.uk, self.vk, lam, self.du, self.dv)
+                r_new, f_new = self._evaluate(dt)
+                if f_new < (1.0 - 1e-4 * lam) * fnorm:
+                    accepted = True
+                    break
+                lam *= 0.5
+            k += 1
+            newton += 1
+            if not accepted:                         # no descent: Picard iterations
+                m._launch(krylov.axpy_velocity, g, self.uk, self.vk, 0.0, self.du, self.dv)
+                m._launch(rheology.viscosities, g, m.law, m.phys)
+                for _ in range(self.FALLBACK):
+                    self.picard._sweeps(dt, first)
+                    r_new, f_new = self._evaluate(dt)
+                    if f_new < fnorm or r_new <= target:
+                        break
+            fprev, fnorm, r = fnorm, f_new, r_new
+        return SolveResult(k, r0, r, r <= target)
+
+
+METHODS = {"picard": Picard, "jfnk": Jfnk, "mevp": lambda m: Evp(m, False),
            "aevp": lambda m: Evp(m, True)}
 
 

@@ -17,7 +17,7 @@ from taichi_ice import solvers
 from taichi_ice.config import load_case
 from taichi_ice.model import Model
 
-METHODS = ("picard", "mevp", "aevp")
+METHODS = ("picard", "jfnk", "mevp", "aevp")
 
 
 def _basin(**over):
@@ -61,26 +61,32 @@ def test_residual_vanishes_at_the_exact_discrete_solution(arch, method, fp_tol):
     dt = 0.5 * m.dt
     g.u.from_numpy(fd * um.astype(float))
     g.v.fill(0.0)
-    exact = solvers.residual(m, dt)
+    exact, exact_scaled = solvers.residuals(m, dt)
     g.u.fill(0.0)
-    at_rest = solvers.residual(m, dt)
+    at_rest, at_rest_scaled = solvers.residuals(m, dt)
     ph = cfg["physics"]
     # at rest the U rows are left with the drift's inertia and the wind stress; the V
-    # rows balance (RMS over both)
-    row = 450.0 * fd / dt + ph["rho_air"] * ph["drag_air"] * 12.0 ** 2
+    # rows balance (RMS over both).  Scaled by the row's diagonal: the mass and the
+    # wind drag's Newton derivative at rest, 2 rho_a C_a W (the water's is 0 at rest)
+    ka = ph["rho_air"] * ph["drag_air"]
+    row = 450.0 * fd / dt + ka * 12.0 ** 2
+    diag = 450.0 / dt + 2.0 * ka * 12.0
     n_u, n_v = int(um.sum()), int(g.vmask.to_numpy().sum())
-    assert at_rest == pytest.approx(row * math.sqrt(n_u / (n_u + n_v)), rel=1e-5)
+    share = math.sqrt(n_u / (n_u + n_v))
+    assert at_rest == pytest.approx(row * share, rel=1e-5)
+    assert at_rest_scaled == pytest.approx(row / diag * share, rel=1e-5)
     assert exact <= 1e3 * fp_tol * at_rest, (exact, at_rest)
+    assert exact_scaled <= 1e3 * fp_tol * at_rest_scaled, (exact_scaled, at_rest_scaled)
     res = m.solver.solve(dt, True)
     assert res.converged and res.final <= tol * res.initial, res
-    assert res.initial == pytest.approx(at_rest, rel=1e-9)
+    assert res.initial == pytest.approx(at_rest_scaled, rel=1e-9)
     u = g.u.to_numpy()[1:-1]
     np.testing.assert_allclose(u, fd, rtol=30 * tol)
     assert np.abs(g.v.to_numpy()).max() <= 1e-6 * fd
 
 
 def test_methods_agree_at_convergence(cpu_arch):
-    """Compact ice with Hibler's strength pushed against a wall: picard, mevp and aevp,
+    """Compact ice with Hibler's strength pushed against a wall: picard, jfnk, mevp and aevp,
     each converged to a relative residual of 1e-3 in every solve of 10 steps, end within
     1 % of each other (relative L2 of the velocity)."""
     out = {}
@@ -96,7 +102,7 @@ def test_methods_agree_at_convergence(cpu_arch):
     ref = out["picard"]
     scale = np.linalg.norm(ref)
     assert scale > 0
-    for method in ("mevp", "aevp"):
+    for method in METHODS[1:]:
         assert np.linalg.norm(out[method] - ref) / scale < 0.01, method
 
 

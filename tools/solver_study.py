@@ -7,8 +7,8 @@ reference, side by side in one process.
 
 The box: 512 x 512 km, closed, 0.3 m of compact ice (N = 1), Hibler's strength with the
 proportional cap, the Hunke (2001) wind (a cyclone that moves across the box), no current,
-dt = 600 s.  The reference is aevp iterated to a relative residual of --ref-tolerance in
-every solve.  For each resolution and method the table gives the mean and largest
+dt = 600 s.  The reference is jfnk iterated to a relative residual of --ref-tolerance (1e-5) in
+every solve (at most 60 Newton steps).  For each resolution and method the table gives the mean and largest
 iterations per half-step, the solves that missed their tolerance, the wall time, and the
 velocity's relative L2 distance to the reference at the half-way time and at the end.
 A second part iterates one half-step of the spun-up box with each method and records the
@@ -30,6 +30,8 @@ os.environ.setdefault("TI_LOG_LEVEL", "warn")
 
 from taichi_ice import backend, solvers  # noqa: E402
 from taichi_ice.config import load_case  # noqa: E402
+import taichi as ti  # noqa: E402
+
 from taichi_ice.model import Model  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,17 +39,16 @@ ROOT = Path(__file__).resolve().parents[1]
 CANDIDATES = (
     ("picard, 2 iterations (the old default)", ["solver.method='picard'",
                                                 "solver.tolerance=0", "solver.iterations=2"]),
-    ("picard, tol 0.1, at most 10",
-     ["solver.method='picard'", "solver.tolerance=0.1", "solver.iterations=10"]),
-    ("picard, tol 1e-2, at most 100", ["solver.method='picard'", "solver.tolerance=1e-2",
-                                       "solver.iterations=100"]),
-    ("mevp, tol 1e-2", ["solver.method='mevp'", "solver.tolerance=1e-2",
-                        "solver.evp_iterations=3000"]),
-    ("aevp, tol 0.1",
-     ["solver.method='aevp'", "solver.tolerance=0.1", "solver.evp_iterations=2000"]),
+    ("picard, tol 1e-2, at most 2000", ["solver.method='picard'", "solver.tolerance=1e-2",
+                                        "solver.iterations=2000"]),
+    ("picard, tol 1e-3, at most 2000", ["solver.method='picard'", "solver.tolerance=1e-3",
+                                        "solver.iterations=2000"]),
     ("aevp, tol 1e-2", ["solver.method='aevp'", "solver.tolerance=1e-2",
                         "solver.evp_iterations=3000"]),
+    ("jfnk, tol 1e-2", ["solver.method='jfnk'", "solver.tolerance=1e-2"]),
+    ("jfnk, tol 1e-3 (the default)", ["solver.method='jfnk'", "solver.tolerance=1e-3"]),
 )
+REFERENCE = ["solver.method='jfnk'", "solver.jfnk_iterations=60", "solver.jfnk_krylov=50"]
 
 
 def box(dx: float, hours: float, solver: list) -> dict:
@@ -90,44 +91,75 @@ def half_step_history(dx: float, out: Path) -> dict:
     _begin_half_step(g, m.particles, m.law, m.phys)
     start = {k: getattr(g, k).to_numpy() for k in ("u", "v", "s11", "s22", "s12")}
 
-    def iterate(method: str, n: int, every: int) -> list:
+    def reset():
         for k, a in start.items():
             getattr(g, k).from_numpy(a)
+
+    def solver(method: str):
+        m.cfg["solver"].update(method=method, tolerance=1e-12, residual_floor=0.0,
+                               jfnk_iterations=60, jfnk_krylov=50)
+        return solvers.make_solver(m)
+
+    def iterate(method: str, n: int, every: int) -> list:
+        """(iteration, seconds, force and velocity residuals relative to the start,
+        U) every ``every`` iterations; seconds exclude the diagnostic residuals."""
+        reset()
         f0, w0 = solvers.residuals(m, dt)
-        rows = [(0, 1.0, 1.0, velocity(m))]
+        rows, seconds = [(0, 0.0, 1.0, 1.0, velocity(m))], 0.0
+        if method == "jfnk":                         # a Newton step at a time, from U^n
+            s = solver("jfnk")
+            s.solve(dt, True)                        # compiled before it is timed
+            for k in range(1, n + 1, every):
+                reset()
+                s.max_iterations = k
+                t0 = time.perf_counter()
+                s.solve(dt, True)
+                seconds = time.perf_counter() - t0
+                f, w = solvers.residuals(m, dt)
+                rows.append((k, seconds, f / f0, w / w0, velocity(m)))
+            return rows
         picard = solvers.Picard(m)                  # sweeps of this model's grid
         for k in range(1, n + 1):
+            t0 = time.perf_counter()
             if method == "picard":
                 picard._sweeps(dt, True)
             else:
                 alpha, adaptive = m.solver.alpha, method == "aevp"
                 evp.stress(g, m.law, m.phys, dt, alpha, adaptive, m.solver.alpha_min)
                 evp.velocity(g, m.phys, dt, alpha, adaptive)
+            ti.sync()
+            seconds += time.perf_counter() - t0
             if k % every == 0:
                 f, w = solvers.residuals(m, dt)
-                rows.append((k, f / f0, w / w0, velocity(m)))
+                rows.append((k, seconds, f / f0, w / w0, velocity(m)))
         return rows
-    ref = iterate("aevp", 20000, 20000)[-1][3]
+    reset()
+    solver("jfnk").solve(dt, True)
+    ref = velocity(m)
     hist = {}
-    for method, n, every in (("picard", 400, 10), ("mevp", 4000, 100), ("aevp", 4000, 100)):
+    for method, n, every in (("picard", 1000, 20), ("jfnk", 30, 1), ("mevp", 4000, 100),
+                             ("aevp", 4000, 100)):
         rows = iterate(method, n, every)
-        hist[method] = [(k, f, w, float(np.linalg.norm(u - ref) / np.linalg.norm(ref)))
-                        for k, f, w, u in rows]
+        hist[method] = [(k, sec, f, w, float(np.linalg.norm(u - ref) / np.linalg.norm(ref)))
+                        for k, sec, f, w, u in rows]
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=100)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), dpi=100)
     for idx, (method, rows) in enumerate(hist.items()):
-        k, colour = [r[0] for r in rows], f"C{idx}"
-        axes[0].semilogy(k, [r[1] for r in rows], color=colour, label=f"{method}: force")
-        axes[0].semilogy(k, [r[2] for r in rows], "--", color=colour,
-                         label=f"{method}: velocity")
-        axes[1].semilogy(k, [max(r[3], 1e-16) for r in rows], color=colour, label=method)
-    axes[0].set_xlabel("iteration")
-    axes[0].set_ylabel("residual / initial residual")
-    axes[1].set_xlabel("iteration")
-    axes[1].set_ylabel("velocity error (relative L2)")
-    axes[1].set_title("against 20 000 aevp iterations", fontsize=9)
+        k, sec, colour = [r[0] for r in rows], [r[1] for r in rows], f"C{idx}"
+        axes[0].semilogy(k, [r[3] for r in rows], color=colour, label=f"{method}")
+        axes[0].semilogy(k, [r[2] for r in rows], ":", color=colour)
+        axes[1].semilogy(sec, [r[3] for r in rows], color=colour, label=method)
+        axes[2].semilogy(sec, [max(r[4], 1e-16) for r in rows], color=colour, label=method)
+    axes[0].set_xscale("symlog", linthresh=10)
+    axes[0].set_xlabel("iteration (jfnk: Newton step)")
+    axes[0].set_ylabel("residual / initial (solid: velocity, dotted: force)")
+    axes[1].set_xlabel("seconds")
+    axes[1].set_ylabel("velocity residual / initial")
+    axes[2].set_xlabel("seconds")
+    axes[2].set_ylabel("velocity error (relative L2)")
+    axes[2].set_title("against jfnk, 60 Newton steps", fontsize=9)
     for ax in axes:
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
@@ -143,7 +175,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="16000,8000")
     ap.add_argument("--hours", type=float, default=12.0)
     ap.add_argument("--arch", default="cpu", choices=backend.ARCHS)
-    ap.add_argument("--ref-tolerance", type=float, default=1e-6)
+    ap.add_argument("--ref-tolerance", type=float, default=1e-5)
     ap.add_argument("--out", default="runs/solver_study")
     args = ap.parse_args()
     backend.init(args.arch)
@@ -151,13 +183,12 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     results = {}
     for dx in (float(s) for s in args.sizes.split(",")):
-        ref = run(dx, args.hours, ["solver.method='aevp'",
-                                   f"solver.tolerance={args.ref_tolerance}",
-                                   "solver.evp_iterations=50000"])
+        ref = run(dx, args.hours, REFERENCE + [f"solver.tolerance={args.ref_tolerance}"])
         rows = {"reference": {k: v for k, v in ref.items() if k != "velocity"}}
         print(f"\n### {dx / 1000:g} km cells ({int(512000 / dx)}^2), {args.hours:g} h; "
-              f"reference: aevp to {args.ref_tolerance:g} ({ref['iterations_mean']:.0f} "
-              f"iterations a half-step, {ref['wall_seconds']:.1f} s, max speed "
+              f"reference: jfnk to {args.ref_tolerance:g} ({ref['iterations_mean']:.0f} "
+              f"Newton steps a half-step, {ref['unconverged']} of {ref['solves']} solves "
+              f"short of it, {ref['wall_seconds']:.1f} s, max speed "
               f"{ref['speed_max']:.3f} m/s)\n", flush=True)
         print("| method | iterations mean / max | unconverged solves | wall s | error at "
               f"{args.hours / 2:g} h | error at {args.hours:g} h | wall / reference |")

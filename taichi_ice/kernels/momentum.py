@@ -97,8 +97,14 @@ BLOCK = 8   # x-lines assembled together: the [i, j] fields are j-contiguous
 
 
 @ti.func
-def _u_row(g: ti.template(), phys: ti.template(), dt, i, j):
-    """Coefficients (a, b, c, d) of U-face (i, j) in its x-line's tridiagonal system."""
+def _u_row(g: ti.template(), phys: ti.template(), dt, i, j, uf: ti.template(),
+           vf: ti.template(), lin: ti.template()):
+    """Coefficients (a, b, c, d) of U-face (i, j) in its x-line's tridiagonal system, the
+    velocities of the line and of its neighbours read from ``uf``, ``vf``.  The drags are
+    linearised about the iterate ``g.u``, ``g.v`` and the viscosities are the grid's.
+    ``lin``: the rows of the Picard matrix alone, ``A(U_k) z`` (no inertia of U^n, no
+    forcing, pressure, tilt or advection: d holds only the terms in the other lines' z),
+    for the preconditioner of JFNK (solvers.py)."""
     a, b, c, d = 0.0, 1.0, 0.0, 0.0
     if g.umask[i, j] == 1:
         dx = g.dx * g.mx_c[j] if ti.static(g.metric) else g.dx     # this row's x-length
@@ -110,38 +116,46 @@ def _u_row(g: ti.template(), phys: ti.template(), dt, i, j):
         zm_e = g.zeta[i, j] - g.eta[i, j]
         en = g.eta_corner[i, j + 1]
         es = g.eta_corner[i, j]
-        vb = _vbar(g, g.v, i, j)
         # drags linearised about the current iterate
         wu, wv = g.wind_u[i, j], _vbar(g, g.wind_v, i, j)
         cu, cv = g.current_u[i, j], _vbar(g, g.current_v, i, j)
-        ui = g.u[i, j]
-        ca, fa = drag(phys.rho_air * phys.drag_air, wu, wv, ui, vb)
-        cw, fw = drag(phys.rho_water * phys.drag_water, cu, cv, ui, vb)
+        ui, vk = g.u[i, j], _vbar(g, g.v, i, j)
+        ca, fa = drag(phys.rho_air * phys.drag_air, wu, wv, ui, vk)
+        cw, fw = drag(phys.rho_water * phys.drag_water, cu, cv, ui, vk)
         a = -dt * zp_w / dx ** 2
         c = -dt * zp_e / dx ** 2
         b = mu + dt * ((zp_w + zp_e) / dx ** 2 + (en + es) / g.dy ** 2 + ca + cw)
-        un = g.u[i, ti.min(j + 1, g.ny - 1)]   # en, es vanish on the walls
-        us = g.u[i, ti.max(j - 1, 0)]
-        vx_n = (g.v[i, j + 1] - g.v[i - 1, j + 1]) / dx
-        vx_s = (g.v[i, j] - g.v[i - 1, j]) / dx
-        force = ((zm_e * (g.v[i, j + 1] - g.v[i, j])
-                  - zm_w * (g.v[i - 1, j + 1] - g.v[i - 1, j])) / (dx * g.dy)
-                 - (g.pressure[i, j] - g.pressure[i - 1, j]) / (2.0 * dx)
-                 + (en * un + es * us) / g.dy ** 2
-                 + (en * vx_n - es * vx_s) / g.dy
-                 + fa + fw
-                 + mu * f * vb
-                 - mu * phys.gravity * (g.ssh[i, j] - g.ssh[i - 1, j]) / dx)
-        if ti.static(phys.advection):
-            force -= mu * _u_advection(g, i, j, dx)
-        d = mu * g.u_old[i, j] + dt * force
+        vb = _vbar(g, vf, i, j)
+        un = uf[i, ti.min(j + 1, g.ny - 1)]   # en, es vanish on the walls
+        us = uf[i, ti.max(j - 1, 0)]
+        vx_n = (vf[i, j + 1] - vf[i - 1, j + 1]) / dx
+        vx_s = (vf[i, j] - vf[i - 1, j]) / dx
+        shear = ((zm_e * (vf[i, j + 1] - vf[i, j])
+                  - zm_w * (vf[i - 1, j + 1] - vf[i - 1, j])) / (dx * g.dy))
+        if ti.static(lin):
+            d = dt * (shear + (en * un + es * us) / g.dy ** 2 + (en * vx_n - es * vx_s) / g.dy
+                      + mu * f * vb)
+        else:
+            force = (shear
+                     - (g.pressure[i, j] - g.pressure[i - 1, j]) / (2.0 * dx)
+                     + (en * un + es * us) / g.dy ** 2
+                     + (en * vx_n - es * vx_s) / g.dy
+                     + fa + fw
+                     + mu * f * vb
+                     - mu * phys.gravity * (g.ssh[i, j] - g.ssh[i - 1, j]) / dx)
+            if ti.static(phys.advection):
+                force -= mu * _u_advection(g, i, j, dx)
+            d = mu * g.u_old[i, j] + dt * force
         b = ti.max(b, 1e-30)   # no ice, no wind, no current: U = 0
     return a, b, c, d
 
 
 @ti.func
-def u_lines(g: ti.template(), phys: ti.template(), dt, parity):
-    """Implicit U along the x-lines (rows) of one colour: rows j = parity, parity+2, ...
+def u_lines(g: ti.template(), phys: ti.template(), dt, parity, uf: ti.template(),
+            vf: ti.template(), rhs: ti.template(), lin: ti.template()):
+    """Implicit U along the x-lines (rows) of one colour: rows j = parity, parity+2, ...,
+    into ``uf`` (``g.u``, or with ``lin`` the Picard matrix's ``A z = dt rhs``, z in
+    ``uf``, ``vf``: the preconditioner of JFNK).
 
     The fields are [i, j] with j contiguous, so walking one x-line strides through
     memory; lines are taken BLOCK at a time, assembled face by face across the block."""
@@ -155,7 +169,9 @@ def u_lines(g: ti.template(), phys: ti.template(), dt, parity):
             for q in range(BLOCK):
                 if q < valid:
                     j = j0 + 2 * q
-                    a, b, c, d = _u_row(g, phys, dt, i, j)
+                    a, b, c, d = _u_row(g, phys, dt, i, j, uf, vf, lin)
+                    if ti.static(lin):
+                        d += b * rhs[i, j]
                     g.xa[i, j] = a
                     g.xb[i, j] = b
                     g.xc[i, j] = c
@@ -165,12 +181,14 @@ def u_lines(g: ti.template(), phys: ti.template(), dt, parity):
             for q in range(BLOCK):
                 if q < valid:
                     j = j0 + 2 * q
-                    g.u[i, j] = g.xdp[i, j]
+                    uf[i, j] = g.xdp[i, j]
 
 
 @ti.func
-def _v_row(g: ti.template(), phys: ti.template(), dt, i, j):
-    """Coefficients (a, b, c, d) of V-face (i, j) in its y-line's tridiagonal system."""
+def _v_row(g: ti.template(), phys: ti.template(), dt, i, j, uf: ti.template(),
+           vf: ti.template(), lin: ti.template()):
+    """Coefficients (a, b, c, d) of V-face (i, j) in its y-line's tridiagonal system
+    (as :func:`_u_row`)."""
     a, b, c, d = 0.0, 1.0, 0.0, 0.0
     if g.vmask[i, j] == 1:
         dx = g.dx * g.mx_v[j] if ti.static(g.metric) else g.dx
@@ -182,54 +200,64 @@ def _v_row(g: ti.template(), phys: ti.template(), dt, i, j):
         zm_n = g.zeta[i, j] - g.eta[i, j]
         ee = g.eta_corner[i + 1, j]
         ew = g.eta_corner[i, j]
-        ub = _ubar(g, g.u, i, j)
         wu, wv = _ubar(g, g.wind_u, i, j), g.wind_v[i, j]
         cu, cv = _ubar(g, g.current_u, i, j), g.current_v[i, j]
-        vi = g.v[i, j]
-        ca, fa = drag(phys.rho_air * phys.drag_air, wv, wu, vi, ub)
-        cw, fw = drag(phys.rho_water * phys.drag_water, cv, cu, vi, ub)
+        vi, uk = g.v[i, j], _ubar(g, g.u, i, j)
+        ca, fa = drag(phys.rho_air * phys.drag_air, wv, wu, vi, uk)
+        cw, fw = drag(phys.rho_water * phys.drag_water, cv, cu, vi, uk)
         a = -dt * zp_s / g.dy ** 2
         c = -dt * zp_n / g.dy ** 2
         b = mv + dt * ((zp_s + zp_n) / g.dy ** 2 + (ee + ew) / dx ** 2 + ca + cw)
-        ve = g.v[ti.min(i + 1, g.nx - 1), j]   # ee, ew vanish on the walls
-        vw = g.v[ti.max(i - 1, 0), j]
-        uy_e = (g.u[i + 1, j] - g.u[i + 1, j - 1]) / g.dy
-        uy_w = (g.u[i, j] - g.u[i, j - 1]) / g.dy
-        force = ((zm_n * (g.u[i + 1, j] - g.u[i, j])
-                  - zm_s * (g.u[i + 1, j - 1] - g.u[i, j - 1])) / (dx * g.dy)
-                 - (g.pressure[i, j] - g.pressure[i, j - 1]) / (2.0 * g.dy)
-                 + (ee * ve + ew * vw) / dx ** 2
-                 + (ee * uy_e - ew * uy_w) / dx
-                 + fa + fw
-                 - mv * f * ub
-                 - mv * phys.gravity * (g.ssh[i, j] - g.ssh[i, j - 1]) / g.dy)
-        if ti.static(phys.advection):
-            force -= mv * _v_advection(g, i, j, dx)
-        d = mv * g.v_old[i, j] + dt * force
+        ub = _ubar(g, uf, i, j)
+        ve = vf[ti.min(i + 1, g.nx - 1), j]   # ee, ew vanish on the walls
+        vw = vf[ti.max(i - 1, 0), j]
+        uy_e = (uf[i + 1, j] - uf[i + 1, j - 1]) / g.dy
+        uy_w = (uf[i, j] - uf[i, j - 1]) / g.dy
+        shear = ((zm_n * (uf[i + 1, j] - uf[i, j])
+                  - zm_s * (uf[i + 1, j - 1] - uf[i, j - 1])) / (dx * g.dy))
+        if ti.static(lin):
+            d = dt * (shear + (ee * ve + ew * vw) / dx ** 2 + (ee * uy_e - ew * uy_w) / dx
+                      - mv * f * ub)
+        else:
+            force = (shear
+                     - (g.pressure[i, j] - g.pressure[i, j - 1]) / (2.0 * g.dy)
+                     + (ee * ve + ew * vw) / dx ** 2
+                     + (ee * uy_e - ew * uy_w) / dx
+                     + fa + fw
+                     - mv * f * ub
+                     - mv * phys.gravity * (g.ssh[i, j] - g.ssh[i, j - 1]) / g.dy)
+            if ti.static(phys.advection):
+                force -= mv * _v_advection(g, i, j, dx)
+            d = mv * g.v_old[i, j] + dt * force
         b = ti.max(b, 1e-30)
     return a, b, c, d
 
 
 @ti.func
-def v_lines(g: ti.template(), phys: ti.template(), dt, parity):
-    """Implicit V along the y-lines (columns) of one colour: columns i = parity, parity+2."""
+def v_lines(g: ti.template(), phys: ti.template(), dt, parity, uf: ti.template(),
+            vf: ti.template(), rhs: ti.template(), lin: ti.template()):
+    """Implicit V along the y-lines (columns) of one colour: columns i = parity, parity+2
+    (into ``vf``, as :func:`u_lines`)."""
     nf = g.ny + 1
     ti.loop_config(serialize=g.serial)
     for ii in range((g.nx + 1 - parity) // 2):
         i = 2 * ii + parity
         for j in range(nf):
-            a, b, c, d = _v_row(g, phys, dt, i, j)
+            a, b, c, d = _v_row(g, phys, dt, i, j, uf, vf, lin)
+            if ti.static(lin):
+                d += b * rhs[i, j]
             g.ya[i, j] = a
             g.yb[i, j] = b
             g.yc[i, j] = c
             g.yd[i, j] = d
         thomas(g.ya, g.yb, g.yc, g.yd, g.ycp, g.ydp, i, nf)
         for j in range(nf):
-            g.v[i, j] = g.ydp[i, j]
+            vf[i, j] = g.ydp[i, j]
 
 
 @ti.func
-def residual_stage(g: ti.template(), phys: ti.template(), dt, out: ti.template()):
+def residual_stage(g: ti.template(), phys: ti.template(), dt, out: ti.template(),
+                   fu: ti.template(), fv: ti.template(), store: ti.template()):
     """The nonlinear residual of the discrete momentum equations at the current U, V,
     with the viscosities, pressure and drags of that velocity (call after the
     viscosities): for every water face with ice mass on either side, the row of the line
@@ -240,17 +268,24 @@ def residual_stage(g: ti.template(), phys: ti.template(), dt, out: ti.template()
     the force's square, their count, the same for V, the sums of the velocity's squares
     over U-faces and V-faces].  Rows and columns are summed one per thread and the
     line sums in order on one thread: the same bits on any thread count or backend
-    ordering (no float atomics), which a stopping test needs for exact restarts."""
+    ordering (no float atomics), which a stopping test needs for exact restarts.
+    ``store``: also the scaled residual ``r / b`` of every water face (with ice or not)
+    into ``fu``, ``fv`` (zero elsewhere): the vector that JFNK drives to zero."""
     ti.loop_config(serialize=g.serial)
     for j in range(g.ny):
         s, su, n = 0.0, 0.0, 0
         for i in range(1, g.nx):
-            if g.umask[i, j] == 1 and g.mass[i - 1, j] + g.mass[i, j] > 0.0:
-                a, b, c, d = _u_row(g, phys, dt, i, j)
+            scaled = 0.0
+            if g.umask[i, j] == 1:
+                a, b, c, d = _u_row(g, phys, dt, i, j, g.u, g.v, False)
                 r = a * g.u[i - 1, j] + b * g.u[i, j] + c * g.u[i + 1, j] - d
-                s += (r / dt) ** 2
-                su += (r / b) ** 2
-                n += 1
+                if g.mass[i - 1, j] + g.mass[i, j] > 0.0:
+                    scaled = r / b
+                    s += (r / dt) ** 2
+                    su += scaled ** 2
+                    n += 1
+            if ti.static(store):
+                fu[i, j] = scaled
         g.res_x[j] = s
         g.res_xu[j] = su
         g.res_nx[j] = n
@@ -258,12 +293,17 @@ def residual_stage(g: ti.template(), phys: ti.template(), dt, out: ti.template()
     for i in range(g.nx):
         s, su, n = 0.0, 0.0, 0
         for j in range(1, g.ny):
-            if g.vmask[i, j] == 1 and g.mass[i, j - 1] + g.mass[i, j] > 0.0:
-                a, b, c, d = _v_row(g, phys, dt, i, j)
+            scaled = 0.0
+            if g.vmask[i, j] == 1:
+                a, b, c, d = _v_row(g, phys, dt, i, j, g.u, g.v, False)
                 r = a * g.v[i, j - 1] + b * g.v[i, j] + c * g.v[i, j + 1] - d
-                s += (r / dt) ** 2
-                su += (r / b) ** 2
-                n += 1
+                if g.mass[i, j - 1] + g.mass[i, j] > 0.0:
+                    scaled = r / b
+                    s += (r / dt) ** 2
+                    su += scaled ** 2
+                    n += 1
+            if ti.static(store):
+                fv[i, j] = scaled
         g.res_y[i] = s
         g.res_yu[i] = su
         g.res_ny[i] = n
@@ -299,9 +339,9 @@ def save_old_stage(g: ti.template()):
 
 @ti.kernel
 def solve_u_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
-    u_lines(g, phys, dt, parity)
+    u_lines(g, phys, dt, parity, g.u, g.v, g.u, False)
 
 
 @ti.kernel
 def solve_v_lines(g: ti.template(), phys: ti.template(), dt: float, parity: ti.i32):
-    v_lines(g, phys, dt, parity)
+    v_lines(g, phys, dt, parity, g.u, g.v, g.v, False)
