@@ -315,7 +315,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "residual_interval": Key(int, 10, "", lo=1, hi=100000,
                                  doc="mevp / aevp: check the residual every so many "
                                      "iterations"),
-        "iterations": Key(int, 2, "", lo=1, hi=2000,
+        "iterations": Key(int, 2, "", lo=1, hi=100000,
                           doc="most picard iterations per half-step (exactly so many "
                               "when solver.tolerance = 0)"),
         "tolerance": Key(float, 0.01, "", lo=0.0, hi=1.0, open_hi=True,

@@ -197,8 +197,14 @@ class Jfnk:
     al. 2014), iterated until the residual meets the tolerance or
     ``solver.jfnk_iterations`` Newton steps (kernels/krylov.py).
 
-    * ``solver.jfnk_picard`` Picard iterations first (Newton's basin of attraction is
-      small far from the solution; Lemieux et al. start the same way);
+    * Picard iterations first, until the residual is ``solver.jfnk_newton_start`` (0.1)
+      of its initial value or ``solver.jfnk_picard`` of them: Newton's basin of
+      attraction is small far from the solution (Lemieux et al. start the same way).
+      Measured in the box from rest: with 2 Picard iterations first, the Newton steps
+      never found a descent and the ice stayed frozen (0.0006 m/s against 0.094 m/s);
+      at rest every cell sits on both kinks of the viscosities at once (Delta =
+      delta_min and zeta at its cap), where the finite-difference Jacobian says nothing
+      of the plastic flow the solution has;
     * Newton step ``J(U_k) dU = -F(U_k)``, solved inexactly by FGMRES (restart
       ``solver.jfnk_krylov``; flexible because the preconditioner is not a fixed
       matrix) to ``||J dU + F|| <= eta_k ||F||``, with Eisenstat & Walker's (1996) second
@@ -209,12 +215,15 @@ class Jfnk:
     * right preconditioner: ``solver.jfnk_sweeps`` zebra line sweeps of the Picard
       matrix, ``A(U_k) z = v`` from z = 0 -- the kernels of ``picard``;
     * backtracking line search: ``U_k + lam dU``, lam halved (at most 4 times) until
-      ``||F||`` falls; a step that finds no decrease falls back to one Picard iteration.
+      ``||F||`` falls; a step that finds no decrease falls back to Picard iterations
+      until it does (at most 10).
 
     Launches per Krylov iteration: 1 + 4 ``jfnk_sweeps`` (preconditioner) + 1 (J z) + 1
     (its norm) + 2 (Gram-Schmidt twice) + 1; per Newton step 3 more and one F per
-    line-search trial.  ``iterations`` of a solve are Newton steps (Picard ones
-    included); :attr:`krylov_iterations` counts the Krylov ones."""
+    line-search trial.  F here is the scaled residual ``r / b`` of every face with ice
+    (the stopping test's vector); the preconditioner solves ``A z = b v`` accordingly.
+    ``iterations`` of a solve count Picard and Newton steps together;
+    :attr:`krylov_iterations` counts the Krylov ones."""
 
     name = "jfnk"
     LINE_SEARCH = 4

@@ -120,7 +120,8 @@ def test_unconverged_solves_are_reported_or_stop_the_run(tmp_path):
     case = ROOT / "cases" / "ridging.toml"
     sets = ["time.duration=360", "output.interval=120", "output.pictures=false",
             "domain.length_x=8000", "domain.length_y=8000", 'physics.strength="hibler"',
-            "solver.iterations=1", "solver.tolerance=1e-6", "solver.residual_floor=0"]
+            "solver.method=\"picard\"", "solver.iterations=1", "solver.tolerance=1e-6",
+            "solver.residual_floor=0"]
     args = [a for s in sets for a in ("--set", s)]
     r = _cli("run", str(case), "--out", str(tmp_path / "a"), *args, cwd=tmp_path)
     assert r.returncode == 0, r.stderr

@@ -34,7 +34,7 @@ import numpy as np  # noqa: E402
 import taichi as ti  # noqa: E402
 
 from taichi_ice import backend  # noqa: E402
-from taichi_ice.config import load_case  # noqa: E402
+from taichi_ice.config import SCHEMA, load_case  # noqa: E402
 from taichi_ice.kernels import sph, transfer  # noqa: E402
 from taichi_ice.model import Model  # noqa: E402
 from taichi_ice.particles import bytes_per_particle  # noqa: E402
@@ -44,7 +44,7 @@ TABLE_N = {"cpu": (1e4, 1e5, 1e6, 1e7), "gpu": (1e6, 1e7, 1e8)}
 
 
 def basin(particles: float, per_cell: int, p2g: str, deterministic: bool = False,
-          method: str = "picard") -> dict:
+          method: str = SCHEMA["solver"]["method"].default) -> dict:
     cells = max(16, int(round(math.sqrt(particles / per_cell ** 2))))
     dx = 1000.0
     return load_case({
@@ -318,8 +318,9 @@ def main() -> None:
     ap.add_argument("--warm", type=int, default=3, help="untimed steps first")
     ap.add_argument("--per-cell", type=int, default=2, help="n for n x n particles per cell")
     ap.add_argument("--p2g", default="auto", choices=("auto", "atomic", "serial", "tiles"))
-    ap.add_argument("--method", default="picard", choices=("picard", "mevp", "aevp"),
-                    help="momentum solver (solver.method)")
+    ap.add_argument("--method", default=SCHEMA["solver"]["method"].default,
+                    choices=SCHEMA["solver"]["method"].choices,
+                    help="momentum solver (solver.method; default: the model's)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--table", action="store_true", help="sweep N (--sizes) and print a table")
     ap.add_argument("--sizes", help="comma-separated N for --table")

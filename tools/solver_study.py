@@ -9,7 +9,8 @@ The box: 512 x 512 km, closed, 0.3 m of compact ice (N = 1), Hibler's strength w
 proportional cap, the Hunke (2001) wind (a cyclone that moves across the box), no current,
 dt = 600 s.  The reference is jfnk iterated to a relative residual of --ref-tolerance (1e-5) in
 every solve (at most 60 Newton steps).  For each resolution and method the table gives the mean and largest
-iterations per half-step, the solves that missed their tolerance, the wall time, and the
+iterations per half-step, the solves that missed their tolerance, the wall time (steps 2
+to n: the first compiles the kernels), and the
 velocity's relative L2 distance to the reference at the half-way time and at the end.
 A second part iterates one half-step of the spun-up box with each method and records the
 residual (force, N/m2, and velocity, m/s) and the velocity error against iteration:
@@ -59,19 +60,27 @@ def box(dx: float, hours: float, solver: list) -> dict:
         "solver.residual_floor=0"] + solver)
 
 
+def arctic(dx: float, hours: float, solver: list) -> dict:
+    return load_case(ROOT / "cases" / "arctic.toml", [
+        f"grid.dx={dx}", "particles.per_cell=2", f"time.duration={hours * 3600}"] + solver)
+
+
 def velocity(m) -> np.ndarray:
     return np.concatenate([m.grid.u.to_numpy().ravel(), m.grid.v.to_numpy().ravel()])
 
 
-def run(dx: float, hours: float, solver: list) -> dict:
-    m = Model(box(dx, hours, solver))
+def run(dx: float, hours: float, solver: list, case=box) -> dict:
+    m = Model(case(dx, hours, solver))
     n = int(round(hours * 3600 / m.dt))
-    snaps, t0 = {}, time.perf_counter()
+    snaps, wall = {}, 0.0
     for k in range(1, n + 1):
+        t0 = time.perf_counter()
         m.step()
+        ti.sync()
+        if k > 1:             # the first step compiles a new model's kernels: untimed
+            wall += time.perf_counter() - t0
         if k in (n // 2, n):
             snaps[k] = velocity(m)
-    wall = time.perf_counter() - t0
     st = m.solver_stats
     return {"wall_seconds": wall, "iterations_mean": st["iterations"] / st["solves"],
             "iterations_max": st["iterations_max"], "unconverged": st["unconverged"],
@@ -177,11 +186,36 @@ def main() -> None:
     ap.add_argument("--arch", default="cpu", choices=backend.ARCHS)
     ap.add_argument("--ref-tolerance", type=float, default=1e-5)
     ap.add_argument("--out", default="runs/solver_study")
+    ap.add_argument("--arctic", type=float, metavar="DX",
+                    help="instead: the shipped Arctic case at this cell size for --hours, "
+                         "the default solver and the old one against the reference")
     args = ap.parse_args()
     backend.init(args.arch)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
+    if args.arctic:
+        dx = args.arctic
+        ref = run(dx, args.hours, REFERENCE + [f"solver.tolerance={args.ref_tolerance}"],
+                  arctic)
+        print(f"\n### the Arctic case, {dx / 1000:g} km cells, {args.hours:g} h; reference: "
+              f"jfnk to {args.ref_tolerance:g} ({ref['unconverged']} of {ref['solves']} "
+              f"solves short of it, {ref['wall_seconds']:.1f} s)\n")
+        print("| method | iterations mean / max | unconverged solves | wall s | error at "
+              f"{args.hours / 2:g} h | error at {args.hours:g} h | mean speed m/s |")
+        print("|---|---|---|---|---|---|---|")
+        for label, solver in (("picard, 2 iterations (the old default)", CANDIDATES[0][1]),
+                              ("the default", [])):
+            r = run(dx, args.hours, solver, arctic)
+            err = [float(np.linalg.norm(r["velocity"][k] - ref["velocity"][k])
+                         / np.linalg.norm(ref["velocity"][k])) for k in sorted(r["velocity"])]
+            print(f"| {label} | {r['iterations_mean']:.1f} / {r['iterations_max']} | "
+                  f"{r['unconverged']} of {r['solves']} | {r['wall_seconds']:.1f} | "
+                  f"{100 * err[0]:.2f} % | {100 * err[-1]:.2f} % | "
+                  f"{np.abs(r['velocity'][max(r['velocity'])]).mean():.4f} |", flush=True)
+        print(f"| reference | | | | | | "
+              f"{np.abs(ref['velocity'][max(ref['velocity'])]).mean():.4f} |")
+        return
     for dx in (float(s) for s in args.sizes.split(",")):
         ref = run(dx, args.hours, REFERENCE + [f"solver.tolerance={args.ref_tolerance}"])
         rows = {"reference": {k: v for k, v in ref.items() if k != "velocity"}}

@@ -34,10 +34,10 @@ def _column_dots(g: ti.template(), au: ti.template(), av: ti.template(), n,
         out[q] = s
 
 
-@ti.kernel
-def dot(g: ti.template(), au: ti.template(), av: ti.template(), bu: ti.template(),
-        bv: ti.template(), partial: ti.template(), out: ti.template()):
-    """out[0] = a . b (two vectors)."""
+@ti.func
+def _dot(g: ti.template(), au: ti.template(), av: ti.template(), bu: ti.template(),
+         bv: ti.template(), partial: ti.template(), out: ti.template(), slot):
+    """out[slot] = a . b (two vectors)."""
     ti.loop_config(serialize=g.serial)
     for i in range(g.nx + 1):
         s = 0.0
@@ -52,7 +52,14 @@ def dot(g: ti.template(), au: ti.template(), av: ti.template(), bu: ti.template(
         s = 0.0
         for i in range(g.nx + 1):
             s += partial[0, i]
-        out[0] = s
+        out[slot] = s
+
+
+@ti.kernel
+def dot(g: ti.template(), au: ti.template(), av: ti.template(), bu: ti.template(),
+        bv: ti.template(), partial: ti.template(), out: ti.template()):
+    """out[0] = a . b."""
+    _dot(g, au, av, bu, bv, partial, out, 0)
 
 
 @ti.kernel
@@ -74,21 +81,7 @@ def orthogonalise(g: ti.template(), vu: ti.template(), vv: ti.template(), n: ti.
         for q in range(n):
             s -= h[q] * vv[q, i, j]
         wv[i, j] = s
-    ti.loop_config(serialize=g.serial)
-    for i in range(g.nx + 1):
-        s = 0.0
-        for j in range(g.ny):
-            s += wu[i, j] * wu[i, j]
-        if i < g.nx:
-            for j in range(g.ny + 1):
-                s += wv[i, j] * wv[i, j]
-        partial[0, i] = s
-    ti.loop_config(serialize=True)
-    for _ in range(1):
-        s = 0.0
-        for i in range(g.nx + 1):
-            s += partial[0, i]
-        h[n] = s
+    _dot(g, wu, wv, wu, wv, partial, h, n)
 
 
 @ti.kernel
