@@ -47,7 +47,7 @@ CANDIDATES = (
     ("aevp, tol 1e-2", ["solver.method='aevp'", "solver.tolerance=1e-2",
                         "solver.evp_iterations=3000"]),
     ("jfnk, tol 1e-2", ["solver.method='jfnk'", "solver.tolerance=1e-2"]),
-    ("jfnk, tol 1e-3 (the default)", ["solver.method='jfnk'", "solver.tolerance=1e-3"]),
+    ("jfnk, tol 1e-3", ["solver.method='jfnk'", "solver.tolerance=1e-3"]),
 )
 REFERENCE = ["solver.method='jfnk'", "solver.jfnk_iterations=60", "solver.jfnk_krylov=50"]
 
