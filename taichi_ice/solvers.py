@@ -255,10 +255,9 @@ class Jfnk:
         fp = np.float32 if backend.current().get("fp") == "f32" else np.float64
         self.sqrt_eps = math.sqrt(float(np.finfo(fp).eps))
 
-    def _norm(self, au, av, bu=None, bv=None) -> float:
-        g = self.model.grid
-        self.model._launch(krylov.dot, g, au, av, au if bu is None else bu,
-                           av if bv is None else bv, self.partial, self.h)
+    def _norm(self, au, av) -> float:
+        """||a||_2 of the vector (au, av)."""
+        self.model._launch(krylov.dot, self.model.grid, au, av, au, av, self.partial, self.h)
         return math.sqrt(max(float(self.h[0]), 0.0))
 
     def _evaluate(self, dt: float) -> tuple[float, float]:

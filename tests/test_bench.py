@@ -26,7 +26,7 @@ def test_bench_json_and_peers():
     # P2G, G2P and the first residual, then 4 sweeps + 1 residual per iteration, plus
     # one reorder every 10 steps
     its = r["solver"]["iterations_per_half_step"]
-    assert its >= 1 and r["solver"]["method"] == "picard"
+    assert 1 <= its <= 2 and r["solver"]["method"] == "picard"
     assert 3 + 5 * its <= r["kernel_launches_per_half_step"] < 3 + 5 * its + 0.1
     assert r["particle_half_steps_per_second"] * r["seconds_per_half_step"] == \
         __import__("pytest").approx(r["particles"])
