@@ -15,7 +15,21 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+# Taichi's kernel cache keeps 100 MB by default and then drops a quarter of it (least
+# recently used): the suite compiles more than that (every backend, fp and template
+# instance), so each run used to evict what the next one needed and compile it again --
+# 10 to 14 minutes instead of 6.  1 GiB (the most this int32 setting takes, rounded
+# down to a power of two) holds the whole suite; the child runs inherit it.
+os.environ.setdefault("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(1 << 30))
+
 from taichi_ice import backend  # noqa: E402
+
+# The momentum solve of the tests that are about something else (land masks, output,
+# transport): 2 Picard iterations, unchecked -- the default before issue 16.  The default
+# (jfnk, converged to 1e-3) costs seconds a half-step on the Arctic at 25 km, which CI's
+# 10 minutes cannot hold; its convergence is what tests/test_solvers.py and
+# tools/validate.py measure.
+FIXED_SOLVE = ['solver.method="picard"', "solver.tolerance=0", "solver.iterations=2"]
 
 ARCHS = [a for a in os.environ.get("TAICHI_ICE_TEST_ARCHS", "cpu,vulkan").split(",") if a]
 _available: dict[str, bool] = {}

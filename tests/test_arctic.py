@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from conftest import FIXED_SOLVE
 from taichi_ice import arctic
 from taichi_ice.config import load_case
 from taichi_ice.simulation import Simulation
@@ -21,10 +22,10 @@ PLACES = [("Greenland interior", -40.0, 72.0, 1), ("North Pole", 0.0, 90.0, 0),
 @pytest.fixture(scope="module")
 def day_run(tmp_path_factory, cpu_module):
     out = tmp_path_factory.mktemp("arctic")
-    cfg = load_case(CASE, ["grid.dx=25000", "particles.per_cell=2", "time.duration=86400",
-                           "output.interval=43200",
-                           "output.particle_interval=43200", "output.series=NP@0,0",
-                           "output.series_interval=3600"])
+    cfg = load_case(CASE, FIXED_SOLVE + [
+        "grid.dx=25000", "particles.per_cell=2", "time.duration=86400",
+        "output.interval=43200", "output.particle_interval=43200", "output.series=NP@0,0",
+        "output.series_interval=3600"])
     sim = Simulation(cfg, out)
     sim.run()
     return cfg, sim, out
@@ -104,7 +105,8 @@ def test_arctic_steps_on_every_backend(arch, fp_tol):
     """The land-aware kernels and the wind kernel on each backend: a coarse Arctic, a few
     steps; particles stay off land, masses stay put, the grid holds the ice."""
     from taichi_ice.model import Model
-    cfg = load_case(CASE, ["grid.dx=50000", "particles.per_cell=2", "time.dt=3600"])
+    cfg = load_case(CASE, FIXED_SOLVE + ["grid.dx=50000", "particles.per_cell=2",
+                                         "time.dt=3600"])
     m = Model(cfg)
     mass0 = m.particle_mass()
     for _ in range(4):

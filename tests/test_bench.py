@@ -25,8 +25,9 @@ def test_bench_json_and_peers():
     assert r["bytes_per_particle"] <= 136 and r["fp"] == "f64"
     # P2G, G2P and the first residual, then 4 sweeps + 1 residual per iteration, plus
     # one reorder every 10 steps
+    # (picard to the default tolerance: at most solver.iterations a solve, 1000)
     its = r["solver"]["iterations_per_half_step"]
-    assert 1 <= its <= 2 and r["solver"]["method"] == "picard"
+    assert 1 <= its <= 1000 and r["solver"]["method"] == "picard"
     assert 3 + 5 * its <= r["kernel_launches_per_half_step"] < 3 + 5 * its + 0.1
     assert r["particle_half_steps_per_second"] * r["seconds_per_half_step"] == \
         __import__("pytest").approx(r["particles"])
@@ -37,22 +38,30 @@ def test_bench_json_and_peers():
 
 
 def test_gpu_check_keeps_its_budget_and_writes_as_it_goes(tmp_path):
-    """tools/gpu_check.sh, tried on the cpu with a 40 s budget: it ends within the budget
-    (plus the kill grace), the benchmark row comes first and is in the file, the step
-    that ran out of time says it was cut, and the steps after it say they were not run."""
+    """tools/gpu_check.sh, tried on the cpu with a 60 s budget: it ends within the budget
+    (plus the kill grace); the benchmark comes first and leaves its row in the file, with
+    numbers, or, where compiling took the bench's whole share (a cold kernel cache on a
+    loaded machine), a row that says the bench stopped it; the kernel tests, which need
+    minutes, get the rest of the time and say they were cut; the steps after them say
+    they were not run."""
     import os
     import time
     out = tmp_path / "gpu_check.txt"
-    env = dict(os.environ, GPU_CHECK_ARCH="cpu", GPU_CHECK_SIZES="1e4", GPU_CHECK_BUDGET="40")
+    env = dict(os.environ, GPU_CHECK_ARCH="cpu", GPU_CHECK_SIZES="1e4", GPU_CHECK_BUDGET="60")
     t0 = time.monotonic()
     proc = subprocess.run(["bash", str(ROOT / "tools" / "gpu_check.sh"), str(out)], env=env,
                           capture_output=True, text=True, timeout=120)
     wall = time.monotonic() - t0
     assert proc.returncode == 0, proc.stderr
-    assert wall < 40 + 15, wall
+    assert wall < 60 + 15, wall
     text = out.read_text()
-    assert text.index("## benchmark, cpu f32") < text.index("## kernel tests on cpu")
+    bench = text.index("## benchmark, cpu f32")
+    tests = text.index("## kernel tests on cpu")
+    assert bench < tests
     rows = [line for line in text.splitlines() if line.startswith("| 1e+04 |")]
-    assert len(rows) == 1 and "cpu/f32" in rows[0], text
-    assert "(cut at " in text, text
-    assert text.count("(not run: the 40 s budget is spent)") >= 2, text
+    assert len(rows) == 1, text
+    assert "cpu/f32" in rows[0] or "| stopped at the " in rows[0], text
+    # the bench ended by itself (its own budget), never by the step's timeout
+    assert "(cut at " not in text[bench:tests], text
+    assert "(cut at " in text[tests:], text
+    assert text.count("(not run: the 60 s budget is spent)") == 3, text

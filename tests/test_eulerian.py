@@ -24,6 +24,8 @@ def ridge_box(**physics):
         "ice": {"thickness": 0.2, "concentration": 0.9},
         "wind": {"speed": 15.0, "direction": 270.0},
         "physics": physics, "output": {"pictures": False, "interval": 900.0},
+        # picard, checked, at most 2 iterations: the launch count below is picard's
+        "solver": {"method": "picard", "iterations": 2, "tolerance": 0.01},
     })
 
 

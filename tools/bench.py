@@ -4,6 +4,7 @@
     python tools/bench.py --table [--arch cpu]          # sweep N, markdown table
     python tools/bench.py --particles 1e6 --peers       # + NumPy and Numba baselines
     python tools/bench.py --particles 1e6 --compare-deterministic   # its cost, side by side
+    python tools/bench.py --particles 1e6 --compare-methods   # the momentum solvers' work
 
 The basin is square, ``--per-cell`` squared particles per 1 km cell, compact 0.5 m ice
 (Shen strength) under a 10 m/s wind from 240 degrees, with Coriolis.  After ``--warm``
@@ -264,6 +265,85 @@ def compare_deterministic(args) -> dict:
             "deterministic_over_default": med["deterministic"] / med["default"]}
 
 
+def compare_methods(args) -> dict:
+    """Every momentum solver on one half-step of the same basin (``--strength``, Hibler by
+    default: the stiff case), in one process: after ``--warm`` steps the half-step's P2G
+    is done once and its start (velocity and stresses) kept; each method then solves
+    from that start to its tolerance (``--tolerance``, default: the model's), once to
+    compile and ``--steps`` times timed (median).  Work per solve: iterations (jfnk:
+    Picard + Newton, and its Krylov iterations), kernel launches; wall time; whether it
+    met the tolerance; and the velocity's relative L2 distance to a reference (jfnk to
+    1e-3 of that tolerance) -- the same solution, reached at what cost."""
+    from taichi_ice import solvers
+    from taichi_ice.model import _begin_half_step
+    backend.init(args.arch, args.fp, threads=args.threads)
+    cfg = basin(args.particles, args.per_cell, args.p2g)
+    cfg["physics"]["strength"] = args.strength or "hibler"
+    if args.tolerance is not None:
+        cfg["solver"]["tolerance"] = args.tolerance
+    tol = cfg["solver"]["tolerance"]
+    cfg["solver"].update(iterations=100000, evp_iterations=100000, jfnk_iterations=1000)
+    m = Model(cfg)
+    for _ in range(args.warm):
+        m.step()
+    chosen = {}
+    for method in SCHEMA["solver"]["method"].choices:   # all built before any solves (the
+        m.cfg["solver"]["method"] = method              # EVP ones give the grid its stresses)
+        chosen[method] = m.solver if m.solver.name == method else solvers.make_solver(m)
+    g, dt = m.grid, 0.5 * m.dt
+    m.update_forcing()
+    m._launch(_begin_half_step, g, m.particles, m.law, m.phys)
+    start = {k: getattr(g, k).to_numpy() for k in ("u", "v", "s11", "s22", "s12")}
+
+    def solve(method: str, tolerance: float):
+        for k, a in start.items():
+            getattr(g, k).from_numpy(a)
+        solver = chosen[method]
+        solver.tolerance, solver.krylov_iterations = tolerance, 0
+        launches = m.launches
+        t = _timed(lambda: setattr(solver, "result", solver.solve(dt, True)))
+        return t, m.launches - launches, solver.result, solver.krylov_iterations, \
+            np.concatenate([g.u.to_numpy().ravel(), g.v.to_numpy().ravel()])
+
+    solve("jfnk", tol * 1e-3)                    # compiled before it is timed
+    ref = solve("jfnk", tol * 1e-3)[4]
+    rows = {}
+    for method in chosen:
+        solve(method, tol)                       # compiles this method's kernels
+        runs = [solve(method, tol) for _ in range(max(args.steps, 1))]
+        _, launches, res, krylov_its, u = runs[-1]
+        rows[method] = {
+            "seconds": statistics.median(r[0] for r in runs),
+            "iterations": res.iterations,
+            "krylov_iterations": krylov_its if method == "jfnk" else None,
+            "launches": launches, "converged": bool(res.converged),
+            "relative_residual": res.relative,
+            "error_vs_reference": float(np.linalg.norm(u - ref) / np.linalg.norm(ref))}
+    fastest = min(r["seconds"] for r in rows.values() if r["converged"])
+    for r in rows.values():
+        r["seconds_over_fastest"] = r["seconds"] / fastest
+    return {"particles": m.particles.n, "grid": [g.ny, g.nx], "arch": backend.current()["arch"],
+            "fp": backend.current()["fp"], "strength": cfg["physics"]["strength"],
+            "tolerance": tol, "default_method": SCHEMA["solver"]["method"].default,
+            "speed_max": float(np.abs(ref).max()), "methods": rows}
+
+
+def _methods_table(r: dict) -> str:
+    lines = [f"one half-step, {r['particles']:.3g} particles, {r['grid'][1]} x {r['grid'][0]} "
+             f"cells, {r['arch']}/{r['fp']}, {r['strength']} strength, tolerance "
+             f"{r['tolerance']:g}, max speed {r['speed_max']:.3g} m/s", "",
+             "| method | iterations | Krylov | launches | converged | residual / initial | "
+             "s per half-step | / fastest | error vs reference |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, x in r["methods"].items():
+        mark = " (default)" if name == r["default_method"] else ""
+        lines.append(f"| {name}{mark} | {x['iterations']} | {x['krylov_iterations'] or ''} | "
+                     f"{x['launches']} | {'yes' if x['converged'] else 'no'} | "
+                     f"{x['relative_residual']:.2g} | {x['seconds']:.3g} | "
+                     f"{x['seconds_over_fastest']:.2f} | {x['error_vs_reference']:.2g} |")
+    return "\n".join(lines)
+
+
 def _row(r: dict) -> str:
     ph = " | ".join(f"{1e3 * r['phases'][k]:.3g}" for k in PHASES)
     return (f"| {r['particles']:.3g} | {r['grid'][1]}x{r['grid'][0]} | {r['arch']}/{r['fp']} | "
@@ -321,6 +401,12 @@ def main() -> None:
     ap.add_argument("--method", default=SCHEMA["solver"]["method"].default,
                     choices=SCHEMA["solver"]["method"].choices,
                     help="momentum solver (solver.method; default: the model's)")
+    ap.add_argument("--strength", choices=SCHEMA["physics"]["strength"].choices,
+                    help="--compare-methods: the ice strength law (default: hibler)")
+    ap.add_argument("--tolerance", type=float,
+                    help="--compare-methods: solver.tolerance (default: the model's)")
+    ap.add_argument("--compare-methods", action="store_true",
+                    help="solve one half-step with every momentum solver instead")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--table", action="store_true", help="sweep N (--sizes) and print a table")
     ap.add_argument("--sizes", help="comma-separated N for --table")
@@ -334,6 +420,10 @@ def main() -> None:
     args = ap.parse_args()
     if args.compare_deterministic:
         print(json.dumps(compare_deterministic(args), indent=2))
+        return
+    if args.compare_methods:
+        r = compare_methods(args)
+        print(json.dumps(r) if args.json else _methods_table(r))
         return
     if args.compare_p2g:
         print(json.dumps(compare_p2g(args)))

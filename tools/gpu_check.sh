@@ -58,10 +58,14 @@ step() {
   export PYTHONPATH="$PWD:${PYTHONPATH:-}"
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>&1 || true
   python3 -m taichi_ice --version
-  # --budget: the sizes share the step's time; a size cut short gets a row that says so
-  step 230 "benchmark, $ARCH f32 ($SIZES particles)" \
+  # at most 230 s and two thirds of what is left, so the kernel tests always get a turn;
+  # --budget: the sizes share the step's time less 10 s, so the bench stops a size itself
+  # (its row says so) before the step's timeout would kill the table mid-row
+  share=$(( (END - $(date +%s)) * 2 / 3 ))
+  [ "$share" -gt 230 ] && share=230
+  step "$share" "benchmark, $ARCH f32 ($SIZES particles)" \
     python3 tools/bench.py --table --arch $ARCH --fp f32 --sizes $SIZES --steps 5 --warm 5 \
-    --budget 220
+    --budget $(( share > 20 ? share - 10 : 10 ))
   # -o addopts="": one process (the GPU machine has no pytest-xdist); -v: a
   # line per test as it ends, so a cut run still says which passed
   step 150 "kernel tests on $ARCH" \

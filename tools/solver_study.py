@@ -82,7 +82,9 @@ def run(dx: float, hours: float, solver: list, case=box) -> dict:
         if k in (n // 2, n):
             snaps[k] = velocity(m)
     st = m.solver_stats
-    return {"wall_seconds": wall, "iterations_mean": st["iterations"] / st["solves"],
+    from taichi_ice.output import deformation
+    shear = deformation(m)[1].T                     # (ny, nx), 1/s, at the end
+    return {"shear": shear, "wall_seconds": wall, "iterations_mean": st["iterations"] / st["solves"],
             "iterations_max": st["iterations_max"], "unconverged": st["unconverged"],
             "solves": st["solves"], "relative_residual_max": st["relative_max"],
             "velocity": snaps, "speed_max": float(np.abs(snaps[n]).max())}
@@ -218,7 +220,7 @@ def main() -> None:
         return
     for dx in (float(s) for s in args.sizes.split(",")):
         ref = run(dx, args.hours, REFERENCE + [f"solver.tolerance={args.ref_tolerance}"])
-        rows = {"reference": {k: v for k, v in ref.items() if k != "velocity"}}
+        rows = {"reference": {k: v for k, v in ref.items() if k not in ("velocity", "shear")}}
         print(f"\n### {dx / 1000:g} km cells ({int(512000 / dx)}^2), {args.hours:g} h; "
               f"reference: jfnk to {args.ref_tolerance:g} ({ref['iterations_mean']:.0f} "
               f"Newton steps a half-step, {ref['unconverged']} of {ref['solves']} solves "
@@ -233,7 +235,7 @@ def main() -> None:
                             / np.linalg.norm(ref["velocity"][k]))
                    for k, v in r["velocity"].items()}
             (half, end) = (err[k] for k in sorted(err))
-            rows[label] = {**{k: v for k, v in r.items() if k != "velocity"},
+            rows[label] = {**{k: v for k, v in r.items() if k not in ("velocity", "shear")},
                            "error_half": half, "error_end": end}
             print(f"| {label} | {r['iterations_mean']:.1f} / {r['iterations_max']} | "
                   f"{r['unconverged']} of {r['solves']} | {r['wall_seconds']:.1f} | "

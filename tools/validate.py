@@ -69,6 +69,16 @@ BOUNDS = {
     "ridging.upwind.relative_l2": (0.0, 0.25),
     "ridging_225.particles.diagonal_asymmetry": (0.0, 1e-4),
     "vulkan.max_relative_difference": (0.0, 1e-9),
+    # issue 16: the converged default within 2 % of jfnk to 1e-5, every solve converged,
+    # at most half the reference's wall time on the 128^2 grid; picard to the same
+    # tolerance agrees; the shear localises as the cells get finer; Test 1 holds with
+    # every solver
+    **{f"solver_box.{n}.default.error": (0.0, 0.02) for n in (16, 32, 64, 128)},
+    **{f"solver_box.{n}.default.unconverged": (0, 0) for n in (16, 32, 64, 128)},
+    **{f"solver_box.{n}.picard.error": (0.0, 0.02) for n in (16, 32, 64, 128)},
+    "solver_box.128.default.wall_over_reference": (0.0, 0.5),
+    "solver_box.shear_localisation": (0.0, 0.9),
+    **{f"ridging_solver.{m}.relative_l2": (0.0, 0.05) for m in ("picard", "jfnk", "mevp", "aevp")},
 }
 
 
@@ -277,6 +287,110 @@ def ridging(quick: bool, out: Path, res: dict, figs: dict) -> None:
     figs["ridging"] = _profile_figure(out / "ridging.png", profiles)
 
 
+SOLVER_TOLERANCE = 1e-3      # the default's; picard and the reference are set apart from it
+
+
+def _solver_methods() -> dict:
+    """The box's solvers, name -> overrides: the default, picard driven to the default's
+    tolerance, aevp (to 1e-2: it stagnates near 1e-2 on fine grids) and the old fixed 2
+    sweeps."""
+    return {"default": [],
+            "picard": ["solver.method='picard'", f"solver.tolerance={SOLVER_TOLERANCE}",
+                       "solver.iterations=2000"],
+            "aevp": ["solver.method='aevp'", "solver.tolerance=1e-2",
+                     "solver.evp_iterations=5000"],
+            "old default": ["solver.method='picard'", "solver.tolerance=0",
+                            "solver.iterations=2"]}
+
+
+def shear_half_area(shear: np.ndarray) -> float:
+    """The smallest fraction of the cells that holds half the total shear: small where
+    the deformation is localised in lines, 0.5 where it is uniform."""
+    s = np.sort(np.abs(shear).ravel())[::-1]
+    total = s.sum()
+    if total <= 0.0:
+        return float("nan")
+    return float((np.searchsorted(np.cumsum(s), 0.5 * total) + 1) / s.size)
+
+
+def solver_box(quick: bool, out: Path, res: dict, figs: dict) -> None:
+    """Issue 16's box of compact ice under the moving cyclone (tools/solver_study.py) at
+    three resolutions, the finest 128 x 128: every method's velocity against jfnk to
+    1e-5, its wall time against the reference's, the shear's localisation, and one
+    half-step's residual against iteration for each method."""
+    from taichi_ice import backend
+    sys.path.insert(0, str(ROOT / "tools"))
+    import solver_study as study
+    sizes, hours = ((32000.0, 16000.0, 8000.0), 3.0) if quick else ((16000.0, 8000.0, 4000.0), 12.0)
+    shear_maps = []
+    for dx in sizes:
+        n = int(round(512000 / dx))
+        backend.restart()           # each run's fields released; kernels from the cache
+        ref = study.run(dx, hours, study.REFERENCE + ["solver.tolerance=1e-5"])
+        key = f"solver_box.{n}"
+        res[f"{key}.reference"] = {"wall_seconds": ref["wall_seconds"],
+                                   "unconverged": ref["unconverged"],
+                                   "speed_max": ref["speed_max"],
+                                   "shear_half_area": shear_half_area(ref["shear"])}
+        shear_maps.append((f"{dx / 1000:g} km ({n}^2): shear (1/s)", ref["shear"]))
+        end = max(ref["velocity"])
+        for name, over in _solver_methods().items():
+            backend.restart()
+            r = study.run(dx, hours, over)
+            err = float(np.linalg.norm(r["velocity"][end] - ref["velocity"][end])
+                        / np.linalg.norm(ref["velocity"][end]))
+            res[f"{key}.{_slug(name)}"] = {
+                "error": err, "wall_seconds": r["wall_seconds"],
+                "wall_over_reference": r["wall_seconds"] / ref["wall_seconds"],
+                "iterations_mean": r["iterations_mean"], "unconverged": r["unconverged"],
+                "solves": r["solves"]}
+        print(f"  solver box {n}^2 done", flush=True)
+    fine, coarse = (int(round(512000 / d)) for d in (sizes[-1], sizes[0]))
+    res["solver_box.shear_localisation"] = (res[f"solver_box.{fine}.reference"]["shear_half_area"]
+                                            / res[f"solver_box.{coarse}.reference"]["shear_half_area"])
+    res["solver_box.finest"] = fine
+    res["solver_box.hours"] = hours
+    figs["solver_shear"] = _shear_figure(out / "solver_box_shear.png", shear_maps, hours)
+    dx = sizes[1] if quick else sizes[-1]
+    backend.restart()
+    study.half_step_history(dx, out)
+    figs["solver_residual"] = out / f"residual_{int(dx)}.png"
+    res["solver_box.history_cells"] = int(round(512000 / dx))
+
+
+def ridging_methods(quick: bool, out: Path, res: dict, figs: dict) -> None:
+    """Test 1 against Eq. (21) with every solver (particles; --quick: the 2 km wide
+    basin and 16 h of tests/test_ridging_more.py)."""
+    from taichi_ice.render import ridge_metrics
+    from taichi_ice.config import SCHEMA
+    narrow = ["domain.length_x=12000", "domain.length_y=2000", "time.duration=57600", "time.dt=18",
+              "output.interval=7200"] if quick else []
+    for method in SCHEMA["solver"]["method"].choices:
+        over = narrow + [f"solver.method='{method}'"]
+        ds, s, cfg = run("ridging.toml", over, out, f"ridging_solver_{method}")
+        res[f"ridging_solver.{method}"] = ridge_metrics(ds, cfg)
+
+
+def _shear_figure(path: Path, maps: list, hours: float):
+    plt = _plt()
+    from matplotlib.colors import LogNorm
+    fig, axes = plt.subplots(1, len(maps), figsize=(3.6 * len(maps), 3.5), squeeze=False)
+    top = max(float(np.nanmax(m)) for _, m in maps)
+    for ax, (name, m) in zip(axes.flat, maps):
+        im = ax.imshow(np.maximum(m, top * 1e-4), origin="lower", extent=(0, 512, 0, 512),
+                       norm=LogNorm(vmin=top * 1e-4, vmax=top), cmap="magma")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("x (km)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.suptitle(f"the solver box after {hours:g} h: maximum shear strain rate of the "
+                 "reference (jfnk to 1e-5)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def vulkan(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """The slotted cylinder (the first particle run and van Leer, as slotted_cylinder
     ran them) on vulkan against this process's cpu runs, through the command line (one
@@ -415,7 +529,7 @@ def main(argv=None) -> int:
     from taichi_ice import backend
     backend.init(args.arch, "f64" if args.arch == "cpu" else None)
     res, figs, took = {}, {}, {}
-    steps = [slotted_cylinder, patch, box, free_drift_case]
+    steps = [slotted_cylinder, patch, box, free_drift_case, solver_box, ridging_methods]
     if not args.quick:
         steps.append(ridging)
     if not args.no_vulkan and args.arch == "cpu":
@@ -501,6 +615,51 @@ def write_report(path: Path, res: dict, flat: dict, bad: list, args, took: dict)
                   f"{g('box.particles_vs_van_leer.thickness_l1')}; largest relative mass "
                   f"change {g('box.mass_error')}.", "", "![box](box_hunke2001.png)", "",
                   REPORT_TEXT["box"], ""]
+    boxes = sorted(int(k.split(".")[1]) for k in res
+                   if k.startswith("solver_box.") and k.endswith(".reference"))
+    if boxes:
+        lines += ["## The momentum solve: the solver box (issue 16)", "",
+                  REPORT_TEXT["solver_intro"].format(hours=g("solver_box.hours", "g")), "",
+                  "| cells | method | error at the end | wall s | wall / reference | "
+                  "iterations per half-step | unconverged solves |",
+                  "|---|---|---|---|---|---|---|"]
+        for n in boxes:
+            p = f"solver_box.{n}."
+            lines.append(f"| {n}^2 | reference (jfnk to 1e-5) | | "
+                         f"{g(p + 'reference.wall_seconds', '.1f')} | 1 | | "
+                         f"{g(p + 'reference.unconverged', 'g')} |")
+            for name in _solver_methods():
+                q = p + _slug(name) + "."
+                lines.append(f"| {n}^2 | {name} | {100 * flat[q + 'error']:.2f} % | "
+                             f"{g(q + 'wall_seconds', '.1f')} | "
+                             f"{g(q + 'wall_over_reference', '.2f')} | "
+                             f"{g(q + 'iterations_mean', '.1f')} | "
+                             f"{g(q + 'unconverged', 'g')} of {g(q + 'solves', 'g')} |")
+        lines += ["", "The shear's localisation, as the smallest fraction of the cells that "
+                  "holds half the box's total shear (the reference at the end): "
+                  + ", ".join(f"{n}^2 {g(f'solver_box.{n}.reference.shear_half_area', '.3f')}"
+                              for n in boxes)
+                  + f"; finest over coarsest {g('solver_box.shear_localisation', '.2f')}.", "",
+                  "![shear of the solver box](solver_box_shear.png)", "",
+                  f"One half-step of the box ({g('solver_box.history_cells', 'g')}^2 cells, "
+                  "after 6 h) iterated with each method from the same start: the residual "
+                  "(solid: the scaled velocity residual the solves stop on; dotted: the "
+                  "force) and the velocity error against iteration and against time.", "",
+                  f"![residual against iteration](residual_"
+                  f"{int(512000 / flat['solver_box.history_cells'])}.png)", "",
+                  REPORT_TEXT["solver"], ""]
+    ridge_solvers = [k.split(".")[1] for k in res if k.startswith("ridging_solver.")]
+    if ridge_solvers:
+        lines += ["### Test 1 with every solver", "", "`cases/ridging.toml` (particles"
+                  + (", 2 km wide, 16 h" if args.quick else "") + ") with each "
+                  "`solver.method` at the default tolerance, against Eq. (21):", "",
+                  "| solver | relative L2 | edge (km), model | Eq. (21) | wall h (m) |",
+                  "|---|---|---|---|---|"]
+        for k in ridge_solvers:
+            p = f"ridging_solver.{k}."
+            lines.append(f"| {k} | {g(p + 'relative_l2')} | {flat[p + 'edge_model'] / 1e3:.2f} | "
+                         f"{flat[p + 'edge_analytic'] / 1e3:.2f} | {g(p + 'wall_model')} |")
+        lines.append("")
     if "free_drift.upwind" in res:
         lines += ["## Free drift", "", "Loose ice (N = 0.6, 0.5 m) under a 12 m/s wind, a "
                   "0.1 m/s current and f = 1.46e-4 1/s for 1 h, against the analytic drag "
@@ -573,7 +732,8 @@ REPORT_TEXT = {
         "`cases/box_hunke2001.toml`: 80 x 80 cells of 16 km, f = 1.46e-4 1/s, h_i = 2 m, N "
         "rising linearly from 0 at the west wall to 1 at the east wall, Hunke's analytic "
         "wind (4-day period) and clockwise ocean gyre, Hibler strength with the "
-        "viscosities capped at 2.5e8 P, 10 line-sweep iterations.  What we compared with: "
+        "viscosities capped at 2.5e8 P, the default momentum solve (jfnk, converged to "
+        "1e-3 in every half-step).  What we compared with: "
         "the set-up as CICE codes it (`box2001`: the wind, ocean and initial-state formulas "
         "and constants) and the behaviour Hunke (2001) describes for it -- loose ice in the "
         "west drifting nearly freely with the wind and the gyre, compact ice in the east "
@@ -589,9 +749,25 @@ REPORT_TEXT = {
         "beyond its initial 2 m (ridging: N is capped, h_i grows), and open water opens "
         "along the west and south walls, which the wind and the gyre carry the ice away "
         "from.  The particles and the van Leer grid differ by the L1 figure above: the "
-        "same dynamics with two independent transports.  Convergence is limited by the "
-        "solver (10 Picard line-sweep iterations per half-step with the proportional "
-        "viscosity cap; see the README's note on `solver.iterations`)."),
+        "same dynamics with two independent transports."),
+    "solver_intro": (
+        "A closed 512 x 512 km box of compact ice (N = 1, 0.3 m), Hibler's strength with the "
+        "proportional cap (2.5e8 P), the Hunke (2001) cyclone moving across it, no "
+        "current, dt = 600 s, from rest for {hours} h (`tools/solver_study.py`'s box), at "
+        "three cell sizes.  Each method is run to its tolerance in every solve (the "
+        "default: jfnk to 1e-3; picard to the same; aevp to 1e-2; the old default: 2 "
+        "Picard iterations, unchecked) and compared with jfnk to 1e-5: the velocity's "
+        "relative L2 distance at the end, the wall time (the first step, which compiles, "
+        "left out) and the iterations."),
+    "solver": (
+        "The fixed 2 sweeps of the old default leave the ice nearly frozen, worse as the "
+        "cells get finer; the converged methods agree with the reference to their "
+        "tolerance.  JFNK's Newton steps cost the same few Krylov iterations at every "
+        "resolution, where Picard's iteration count grows with the grid, so the gap "
+        "between them widens with refinement; aEVP is cheap on coarse grids but its "
+        "residual stagnates near 1e-2 on fine ones (README, 'The momentum solve').  The "
+        "shear concentrates into narrower lines -- linear kinematic features -- as the "
+        "cells get finer."),
     "ridging": (
         "Both transports hold the analytic ridge (Eq. 21) to about a per cent, the grid "
         "schemes more closely than the particles here: the ridge "
