@@ -25,9 +25,8 @@ def test_bench_json_and_peers():
     assert r["bytes_per_particle"] <= 136 and r["fp"] == "f64"
     # P2G, G2P and the first residual, then 4 sweeps + 1 residual per iteration, plus
     # one reorder every 10 steps
-    # (picard to the default tolerance: at most solver.iterations a solve, 1000)
     its = r["solver"]["iterations_per_half_step"]
-    assert 1 <= its <= 1000 and r["solver"]["method"] == "picard"
+    assert 1 <= its <= 2 and r["solver"]["method"] == "picard"
     assert 3 + 5 * its <= r["kernel_launches_per_half_step"] < 3 + 5 * its + 0.1
     assert r["particle_half_steps_per_second"] * r["seconds_per_half_step"] == \
         __import__("pytest").approx(r["particles"])

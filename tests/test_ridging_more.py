@@ -17,11 +17,14 @@ NARROW = {"domain": {"length_x": 12000.0, "length_y": 2000.0},
                                                                 "pictures": False}}
 
 
+# the first in the default layer, the other two in the slow one (a minute each: CI's
+# 10 minutes)
 @pytest.mark.parametrize("overrides", [
     ["wind.speed=20"],
-    ["ice.thickness=0.3", "current.speed=0.2", "current.direction=90"],
-    ["wind.speed=12", "wind.direction=90", "ice.thickness=0.15", "current.speed=0.1",
-     "current.direction=270"],
+    pytest.param(["ice.thickness=0.3", "current.speed=0.2", "current.direction=90"],
+                 marks=pytest.mark.slow),
+    pytest.param(["wind.speed=12", "wind.direction=90", "ice.thickness=0.15",
+                  "current.speed=0.1", "current.direction=270"], marks=pytest.mark.slow),
 ])
 def test_ridge_for_other_forcing(cpu_arch, overrides):
     """The same physics with other wind, current and thickness, in a basin 2 km wide (the
