@@ -281,6 +281,8 @@ def compare_methods(args) -> dict:
     cfg["physics"]["strength"] = args.strength or "hibler"
     if args.tolerance is not None:
         cfg["solver"]["tolerance"] = args.tolerance
+    if args.dt is not None:
+        cfg["time"]["dt"] = args.dt
     tol = cfg["solver"]["tolerance"]
     cfg["solver"].update(iterations=100000, evp_iterations=100000, jfnk_iterations=1000)
     m = Model(cfg)
@@ -324,13 +326,14 @@ def compare_methods(args) -> dict:
         r["seconds_over_fastest"] = r["seconds"] / fastest
     return {"particles": m.particles.n, "grid": [g.ny, g.nx], "arch": backend.current()["arch"],
             "fp": backend.current()["fp"], "strength": cfg["physics"]["strength"],
+            "dt": cfg["time"]["dt"],
             "tolerance": tol, "default_method": SCHEMA["solver"]["method"].default,
             "speed_max": float(np.abs(ref).max()), "methods": rows}
 
 
 def _methods_table(r: dict) -> str:
     lines = [f"one half-step, {r['particles']:.3g} particles, {r['grid'][1]} x {r['grid'][0]} "
-             f"cells, {r['arch']}/{r['fp']}, {r['strength']} strength, tolerance "
+             f"cells, dt {r['dt']:g} s, {r['arch']}/{r['fp']}, {r['strength']} strength, tolerance "
              f"{r['tolerance']:g}, max speed {r['speed_max']:.3g} m/s", "",
              "| method | iterations | Krylov | launches | converged | residual / initial | "
              "s per half-step | / fastest | error vs reference |",
@@ -405,6 +408,8 @@ def main() -> None:
                     help="--compare-methods: the ice strength law (default: hibler)")
     ap.add_argument("--tolerance", type=float,
                     help="--compare-methods: solver.tolerance (default: the model's)")
+    ap.add_argument("--dt", type=float, help="--compare-methods: the time step (default: "
+                                             "the basin's 60 s; the solve stiffens with dt)")
     ap.add_argument("--compare-methods", action="store_true",
                     help="solve one half-step with every momentum solver instead")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
