@@ -13,9 +13,11 @@ from conftest import ROOT
 
 @pytest.mark.slow
 def test_quick_validation_within_bounds(tmp_path):
+    # 2400 s: the solver box and Test 1 with three solvers (issue 16) took --quick from
+    # about 2 minutes to more than 20 here (measured beside another run)
     proc = subprocess.run([sys.executable, str(ROOT / "tools" / "validate.py"), "--quick",
                            "--no-vulkan", "--out", str(tmp_path)],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=1500)
+                          capture_output=True, text=True, cwd=tmp_path, timeout=2400)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     res = json.loads((tmp_path / "results.json").read_text())
     # the paper's claim, as the issue states it: the particles keep the edge within 2
