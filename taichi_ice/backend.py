@@ -15,6 +15,8 @@ import taichi as ti
 
 ARCHS = ("cpu", "vulkan", "cuda", "metal")
 FP = ("f32", "f64")
+# the kernel cache's size limit (Taichi's int32 setting): 1 GiB, where Taichi keeps 100 MB
+CACHE_BYTES = 1 << 30
 
 _state: dict = {}
 
@@ -55,6 +57,12 @@ def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -
                   default_ip=ti.i32, offline_cache=True,
                   unrolling_limit=0)   # the transfer stencils are unrolled on purpose (up to
                                        # 7 x 7 on coarse lon/lat grids): no warning
+    if not os.environ.get("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES"):
+        # Taichi keeps 100 MB of compiled kernels and then drops the least recently used
+        # quarter at exit: one run of the Arctic, the box and the tests' cases compile
+        # more than that, so each process evicted the next one's kernels (measured: the
+        # test suite 9:43 warm, 14:23 after a few other runs had trimmed the cache)
+        kwargs["offline_cache_max_size_of_files"] = CACHE_BYTES
     if not os.environ.get("TI_LOG_LEVEL"):
         kwargs["log_level"] = ti.WARN
     if threads and arch == "cpu":

@@ -17,9 +17,9 @@ sys.path.insert(0, str(ROOT))
 
 # Taichi's kernel cache keeps 100 MB by default and then drops a quarter of it (least
 # recently used): the suite compiles more than that (every backend, fp and template
-# instance), so each run used to evict what the next one needed and compile it again --
-# 10 to 14 minutes instead of 6.  1 GiB (the most this int32 setting takes, rounded
-# down to a power of two) holds the whole suite; the child runs inherit it.
+# instance), so each run used to evict what the next one needed and compile it again.
+# backend.init raises the limit to 1 GiB (backend.CACHE_BYTES); the environment carries
+# it to Taichi processes that do not start through taichi_ice.
 os.environ.setdefault("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(1 << 30))
 
 from taichi_ice import backend  # noqa: E402

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = {"particles", "grid", "arch", "fp", "seconds_per_half_step",
         "particle_half_steps_per_second", "phases", "kernel_launches_per_half_step",
@@ -29,13 +31,14 @@ def test_bench_json_and_peers():
     assert 1 <= its <= 2 and r["solver"]["method"] == "picard"
     assert 3 + 5 * its <= r["kernel_launches_per_half_step"] < 3 + 5 * its + 0.1
     assert r["particle_half_steps_per_second"] * r["seconds_per_half_step"] == \
-        __import__("pytest").approx(r["particles"])
+        pytest.approx(r["particles"])
     for lib in ("numpy", "numba"):
         # taichi_ice's polynomial exp has 3e-10 relative error; the sums add a little
         assert r["peers"][lib]["max_rel_diff"] < 1e-8, r["peers"][lib]
         assert r["peers"][lib]["speedup"]["transfer"] > 0
 
 
+@pytest.mark.slow       # a minute of wall time by design: CI's 10 minutes
 def test_gpu_check_keeps_its_budget_and_writes_as_it_goes(tmp_path):
     """tools/gpu_check.sh, tried on the cpu with a 60 s budget: it ends within the budget
     (plus the kill grace); the benchmark comes first and leaves its row in the file, with
