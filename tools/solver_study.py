@@ -190,7 +190,8 @@ def main() -> None:
     ap.add_argument("--out", default="runs/solver_study")
     ap.add_argument("--arctic", type=float, metavar="DX",
                     help="instead: the shipped Arctic case at this cell size for --hours, "
-                         "the default solver and the old one against the reference")
+                         "the case's own solver and 2 Picard iterations against the "
+                         "reference")
     args = ap.parse_args()
     backend.init(args.arch)
     out = Path(args.out)
@@ -207,7 +208,7 @@ def main() -> None:
               f"{args.hours / 2:g} h | error at {args.hours:g} h | mean speed m/s |")
         print("|---|---|---|---|---|---|---|")
         for label, solver in (("picard, 2 iterations (the old default)", CANDIDATES[0][1]),
-                              ("the default", [])):
+                              ("the shipped case's solve (jfnk to 1e-3)", [])):
             r = run(dx, args.hours, solver, arctic)
             err = [float(np.linalg.norm(r["velocity"][k] - ref["velocity"][k])
                          / np.linalg.norm(ref["velocity"][k])) for k in sorted(r["velocity"])]
