@@ -61,7 +61,7 @@ def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -
         # Taichi keeps 100 MB of compiled kernels and then drops the least recently used
         # quarter at exit: one run of the Arctic, the box and the tests' cases compile
         # more than that, so each process evicted the next one's kernels (measured: the
-        # test suite 9:43 warm, 14:23 after a few other runs had trimmed the cache)
+        # test suite 7:59 to 9:43 warm, 13:52 after a validate run had trimmed the cache)
         kwargs["offline_cache_max_size_of_files"] = CACHE_BYTES
     if not os.environ.get("TI_LOG_LEVEL"):
         kwargs["log_level"] = ti.WARN
