@@ -20,9 +20,9 @@ sys.path.insert(0, str(ROOT))
 # instance), so each run used to evict what the next one needed and compile it again.
 # backend.init raises the limit to 1 GiB (backend.CACHE_BYTES); the environment carries
 # it to Taichi processes that do not start through taichi_ice.
-os.environ.setdefault("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(1 << 30))
-
 from taichi_ice import backend  # noqa: E402
+
+os.environ.setdefault("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(backend.CACHE_BYTES))
 
 # The momentum solve of the tests that are about something else (land masks, output,
 # transport): 2 Picard iterations, unchecked -- the default before issue 16.  The default
