@@ -65,6 +65,11 @@ def arctic(dx: float, hours: float, solver: list) -> dict:
         f"grid.dx={dx}", "particles.per_cell=2", f"time.duration={hours * 3600}"] + solver)
 
 
+def relative_l2(u: np.ndarray, ref: np.ndarray) -> float:
+    """||u - ref|| / ||ref||, the error every table here quotes."""
+    return float(np.linalg.norm(u - ref) / np.linalg.norm(ref))
+
+
 def velocity(m) -> np.ndarray:
     return np.concatenate([m.grid.u.to_numpy().ravel(), m.grid.v.to_numpy().ravel()])
 
@@ -151,7 +156,7 @@ def half_step_history(dx: float, out: Path) -> dict:
     for method, n, every in (("picard", 1000, 20), ("jfnk", 30, 1), ("mevp", 4000, 100),
                              ("aevp", 4000, 100)):
         rows = iterate(method, n, every)
-        hist[method] = [(k, sec, f, w, float(np.linalg.norm(u - ref) / np.linalg.norm(ref)))
+        hist[method] = [(k, sec, f, w, relative_l2(u, ref))
                         for k, sec, f, w, u in rows]
     import matplotlib
     matplotlib.use("Agg")
@@ -210,8 +215,8 @@ def main() -> None:
         for label, solver in (("picard, 2 iterations (the old default)", CANDIDATES[0][1]),
                               ("the shipped case's solve (jfnk to 1e-3)", [])):
             r = run(dx, args.hours, solver, arctic)
-            err = [float(np.linalg.norm(r["velocity"][k] - ref["velocity"][k])
-                         / np.linalg.norm(ref["velocity"][k])) for k in sorted(r["velocity"])]
+            err = [relative_l2(r["velocity"][k], ref["velocity"][k])
+                   for k in sorted(r["velocity"])]
             print(f"| {label} | {r['iterations_mean']:.1f} / {r['iterations_max']} | "
                   f"{r['unconverged']} of {r['solves']} | {r['wall_seconds']:.1f} | "
                   f"{100 * err[0]:.2f} % | {100 * err[-1]:.2f} % | "
@@ -232,9 +237,7 @@ def main() -> None:
         print("|---|---|---|---|---|---|---|", flush=True)
         for label, solver in CANDIDATES:
             r = run(dx, args.hours, solver)
-            err = {k: float(np.linalg.norm(v - ref["velocity"][k])
-                            / np.linalg.norm(ref["velocity"][k]))
-                   for k, v in r["velocity"].items()}
+            err = {k: relative_l2(v, ref["velocity"][k]) for k, v in r["velocity"].items()}
             (half, end) = (err[k] for k in sorted(err))
             rows[label] = {**{k: v for k, v in r.items() if k not in ("velocity", "shear")},
                            "error_half": half, "error_end": end}

@@ -338,8 +338,7 @@ def solver_box(quick: bool, out: Path, res: dict, figs: dict) -> None:
         for name, over in _solver_methods().items():
             backend.restart()
             r = study.run(dx, hours, over)
-            err = float(np.linalg.norm(r["velocity"][end] - ref["velocity"][end])
-                        / np.linalg.norm(ref["velocity"][end]))
+            err = study.relative_l2(r["velocity"][end], ref["velocity"][end])
             res[f"{key}.{_slug(name)}"] = {
                 "error": err, "wall_seconds": r["wall_seconds"],
                 "wall_over_reference": r["wall_seconds"] / ref["wall_seconds"],
