@@ -322,7 +322,8 @@ def solver_box(quick: bool, out: Path, res: dict, figs: dict) -> None:
     from taichi_ice import backend
     sys.path.insert(0, str(ROOT / "tools"))
     import solver_study as study
-    sizes, hours = ((32000.0, 16000.0, 8000.0), 3.0) if quick else ((16000.0, 8000.0, 4000.0), 12.0)
+    sizes, hours = (((32000.0, 16000.0, 8000.0), 3.0) if quick
+                    else ((16000.0, 8000.0, 4000.0), 12.0))
     shear_maps = []
     for dx in sizes:
         n = int(round(512000 / dx))
@@ -348,7 +349,6 @@ def solver_box(quick: bool, out: Path, res: dict, figs: dict) -> None:
     fine, coarse = (int(round(512000 / d)) for d in (sizes[-1], sizes[0]))
     res["solver_box.shear_localisation"] = (res[f"solver_box.{fine}.reference"]["shear_half_area"]
                                             / res[f"solver_box.{coarse}.reference"]["shear_half_area"])
-    res["solver_box.finest"] = fine
     res["solver_box.hours"] = hours
     figs["solver_shear"] = _shear_figure(out / "solver_box_shear.png", shear_maps, hours)
     dx = sizes[1] if quick else sizes[-1]
