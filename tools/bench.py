@@ -302,9 +302,9 @@ def compare_methods(args) -> dict:
             getattr(g, k).from_numpy(a)
         solver = chosen[method]
         solver.tolerance, solver.krylov_iterations = tolerance, 0
-        launches = m.launches
-        t = _timed(lambda: setattr(solver, "result", solver.solve(dt, True)))
-        return t, m.launches - launches, solver.result, solver.krylov_iterations, \
+        launches, result = m.launches, []
+        t = _timed(lambda: result.append(solver.solve(dt, True)))
+        return t, m.launches - launches, result[0], solver.krylov_iterations, \
             np.concatenate([g.u.to_numpy().ravel(), g.v.to_numpy().ravel()])
 
     solve("jfnk", tol * 1e-3)                    # compiled before it is timed
