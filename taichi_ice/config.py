@@ -325,6 +325,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "residual_floor": Key(float, 1e-8, "m/s", lo=0.0, hi=1.0,
                               doc="a residual norm at most this has converged whatever it "
                                   "started from (ice at rest starts at 0)"),
+        "rigid_start": Key(str, "free_drift", choices=("free_drift", "previous"),
+                           doc="where a checked picard or jfnk solve begins when no ice "
+                               "cell deforms faster than delta_min (ice at rest): from "
+                               "the free drift, or from the previous velocity "
+                               "(solvers.RigidStart)"),
         "stop_unconverged": Key(bool, False, doc="stop the run (exit 3) at the first "
                                                  "solve that does not converge, instead of "
                                                  "a warning in run.log"),

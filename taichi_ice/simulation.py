@@ -224,7 +224,8 @@ class Simulation:
                 "iterations_mean": st["iterations"] / max(st["solves"], 1),
                 "iterations_max": st["iterations_max"],
                 "relative_residual_max": st["relative_max"],
-                "residual_max": st["residual_max"], "unconverged": st["unconverged"]}
+                "residual_max": st["residual_max"], "unconverged": st["unconverged"],
+                "free_drift_starts": st.get("free_drift_starts", 0)}
         if self.restart is not None:
             self.summary["resumed_from"] = self.restart[0].name
         ds = fields.dataset()

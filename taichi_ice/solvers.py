@@ -47,12 +47,27 @@ import taichi as ti
 
 from . import backend
 from .kernels import evp, krylov, momentum, rheology
+from .kernels.funcs import deformation
 
 
 @ti.kernel
 def _residual(g: ti.template(), law: ti.template(), phys: ti.template(), dt: float):
     rheology.viscosities_stage(g, law, phys)                 # Eq. 2-5 at the current U
     momentum.residual_stage(g, phys, dt, g.residual_out, g.u, g.v, False)
+
+
+@ti.kernel
+def _deforming_cells(g: ti.template(), phys: ti.template(), out: ti.template()):
+    """out = [water cells with ice, those deforming faster than delta_min] (integer
+    atomics: the same count on any backend)."""
+    out[0] = 0
+    out[1] = 0
+    for i, j in ti.ndrange(g.nx, g.ny):
+        if g.mask[i, j] == 1 and g.mass[i, j] > 0.0:
+            ti.atomic_add(out[0], 1)
+            e11, e22, e12 = rheology.cell_strain(g, i, j)
+            if deformation(e11, e22, e12, phys.ellipse) > phys.delta_min:
+                ti.atomic_add(out[1], 1)
 
 
 @dataclass
@@ -63,6 +78,7 @@ class SolveResult:
     initial: float
     final: float
     converged: bool
+    free_drift: bool = False
 
     @property
     def relative(self) -> float:
@@ -76,7 +92,8 @@ def new_stats() -> dict:
     window = {"solves": 0, "iterations_max": 0, "relative_max": 0.0, "residual_max": 0.0,
               "unconverged": 0}
     return {"solves": 0, "iterations": 0, "iterations_max": 0, "relative_max": 0.0,
-            "residual_max": 0.0, "unconverged": 0, "window": window}
+            "residual_max": 0.0, "unconverged": 0, "free_drift_starts": 0,
+            "window": window}
 
 
 def record(stats: dict, res) -> None:
@@ -88,6 +105,7 @@ def record(stats: dict, res) -> None:
         d["residual_max"] = max(d["residual_max"], res.final)
         d["unconverged"] += 0 if res.converged else 1
     stats["iterations"] += res.iterations
+    stats["free_drift_starts"] = stats.get("free_drift_starts", 0) + int(res.free_drift)
 
 
 def take_window(stats: dict) -> dict:
@@ -115,6 +133,80 @@ def residual(model, dt: float) -> float:
     return residuals(model, dt)[1]
 
 
+def sweeps(model, dt: float, first: bool) -> None:
+    """One Picard iteration: zebra line sweeps of x-lines and y-lines (``first``: x
+    first), each line exact, with the viscosities the grid holds."""
+    sweeps_ = ((momentum.solve_u_lines, momentum.solve_v_lines) if first
+               else (momentum.solve_v_lines, momentum.solve_u_lines))
+    for sweep in sweeps_:
+        for parity in (0, 1):                                # red, then black lines
+            model._launch(sweep, model.grid, model.phys, dt, parity)
+
+
+class RigidStart:
+    """Where a checked Picard or JFNK solve begins (``solver.rigid_start``).
+
+    When no ice cell deforms faster than delta_min at the velocity the half-step starts
+    from (ice at rest at the start of a run, or held still), every viscosity sits at its
+    cap and both kinks at once.  From there Picard creeps: measured in the 8 km box from
+    rest, 1000 iterations moved the ice to 0.009 m/s, still rising by 1e-5 m/s an
+    iteration, while the solution moves at 0.052 m/s, and Newton found no descent at
+    all; the scaled residual at rest (6.7e-7 m/s) was already as small as at the
+    solution (5e-7), so no norm could tell the two apart.  ``"free_drift"`` (the
+    default) then starts from the free drift instead -- the solve with the strength
+    zeroed, Picard iterations until its residual falls by 1e-6 (a few: without stress
+    every row stands alone) -- and converges from the plastic side: 384 Picard
+    iterations or 92 JFNK steps to the same solution (0.5 % from one converged to
+    1e-6).  The solve's tolerance is then relative to the larger of the residuals at
+    the two starts (:meth:`begin`), and its iterations include the free drift's.
+    ``"previous"``: always from the previous velocity.  mEVP and aEVP need neither
+    (their elastic waves break the rigid start: all their solves converged in the box
+    from rest)."""
+
+    MAX_FREE_DRIFT = 50
+    FREE_DRIFT_TOLERANCE = 1e-6
+
+    def __init__(self, model):
+        s = model.cfg["solver"]
+        self.model, self.rule = model, s["rigid_start"]
+        self.tolerance, self.floor = s["tolerance"], s["residual_floor"]
+        self.counts = ti.field(ti.i32, 2)
+
+    def rigid(self) -> bool:
+        """No ice cell deforms faster than delta_min (1 launch, every checked solve)."""
+        m = self.model
+        m._launch(_deforming_cells, m.grid, m.phys, self.counts)
+        cells, deforming = (int(x) for x in self.counts.to_numpy())
+        return cells > 0 and deforming == 0
+
+    def begin(self, dt: float, first: bool) -> tuple[float, float, int, bool]:
+        """(the residual the solve's tolerance is relative to, the residual at the start,
+        free-drift iterations, whether it starts from the free drift); leaves the
+        viscosities of the start.
+        From the free drift the tolerance is relative to the larger residual of the two
+        starts: where the free drift already solves the balance (no strength, or no
+        stress in the ice) its residual is round-off, and no solve could fall a
+        tolerance below that.
+        Launches: 1 residual + the rigid test; from the free drift 2 residuals more (at
+        zero strength and at the start) and 4 sweeps + 1 residual an iteration."""
+        m, g = self.model, self.model.grid
+        r0 = residual(m, dt)
+        if self.rule != "free_drift" or not self.rigid() or not r0 > self.floor:
+            return r0, r0, 0, False
+        strength = g.strength_raw.to_numpy()
+        g.strength_raw.fill(0.0)
+        r = r_free = residual(m, dt)
+        target = max(self.FREE_DRIFT_TOLERANCE * r_free, self.floor)
+        k = 0
+        while not r <= target and k < self.MAX_FREE_DRIFT:
+            sweeps(m, dt, first)
+            k += 1
+            r = residual(m, dt)
+        g.strength_raw.from_numpy(strength)
+        r = residual(m, dt)
+        return max(r0, r), r, k, True
+
+
 class Picard:
     """Red-black line sweeps until the residual meets the tolerance (module docstring)."""
 
@@ -126,33 +218,31 @@ class Picard:
         self.tolerance = s["tolerance"]
         self.max_iterations = s["iterations"]
         self.floor = s["residual_floor"]
+        self.start = RigidStart(model)
 
     def _sweeps(self, dt: float, first: bool) -> None:
-        m = self.model
-        sweeps = ((momentum.solve_u_lines, momentum.solve_v_lines) if first
-                  else (momentum.solve_v_lines, momentum.solve_u_lines))
-        for sweep in sweeps:
-            for parity in (0, 1):                            # red, then black lines
-                m._launch(sweep, m.grid, m.phys, dt, parity)
+        sweeps(self.model, dt, first)
 
     def solve(self, dt: float, first: bool) -> SolveResult:
-        """Iterate from the current U, V; ``first``: x-lines before y-lines."""
+        """Iterate from the current U, V (or the free drift: :class:`RigidStart`);
+        ``first``: x-lines before y-lines."""
         m = self.model
-        r0 = residual(m, dt)
         if self.tolerance == 0.0:                            # a fixed count, unchecked
+            r0 = residual(m, dt)
             for k in range(self.max_iterations):
                 if k:
                     m._launch(rheology.viscosities, m.grid, m.law, m.phys)
                 self._sweeps(dt, first)
             r = residual(m, dt)
             return SolveResult(self.max_iterations, r0, r, r <= self.floor)
+        r0, r, k, free = self.start.begin(dt, first)
         target = max(self.tolerance * r0, self.floor)
-        r, k = r0, 0
-        while not r <= target and k < self.max_iterations:   # (a NaN iterates on)
+        limit = k + self.max_iterations
+        while not r <= target and k < limit:                 # (a NaN iterates on)
             self._sweeps(dt, first)                          # viscosities of U_k: fresh
             k += 1
             r = residual(m, dt)
-        return SolveResult(k, r0, r, r <= target)
+        return SolveResult(k, r0, r, r <= target, free)
 
 
 class Evp:
@@ -314,16 +404,17 @@ class Jfnk:
 
     def solve(self, dt: float, first: bool) -> SolveResult:
         m, g = self.model, self.model.grid
-        r0 = residual(m, dt)
+        r0, r, k, free = self.picard.start.begin(dt, first)
         target = max(self.tolerance * r0, self.floor)
-        r, k = r0, 0
+        picard = 0
         start = max(target, self.newton_start * r0)
-        while not r <= start and k < self.picard_start:
+        while not r <= start and picard < self.picard_start:
             self.picard._sweeps(dt, first)
             k += 1
+            picard += 1
             r = residual(m, dt)
         if r <= target:
-            return SolveResult(k, r0, r, True)
+            return SolveResult(k, r0, r, True, free)
         r, fnorm = self._evaluate(dt)
         eta, fprev = 0.5, None
         newton = 0
@@ -355,7 +446,7 @@ class Jfnk:
                     if f_new < fnorm or r_new <= target:
                         break
             fprev, fnorm, r = fnorm, f_new, r_new
-        return SolveResult(k, r0, r, r <= target)
+        return SolveResult(k, r0, r, r <= target, free)
 
 
 METHODS = {"picard": Picard, "jfnk": Jfnk, "mevp": lambda m: Evp(m, False),

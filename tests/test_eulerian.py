@@ -52,8 +52,13 @@ def test_eulerian_ridging_conserves_volume_and_caps_concentration(cpu_arch, sche
     assert hi[-1].mean() > 0.2 * 1.05                     # where it ridged
     np.testing.assert_allclose(hi[n > 1e-9], (h / np.where(n > 1e-9, n, 1))[n > 1e-9],
                                rtol=1e-6)
-    # grid_begin, transport and the first residual, then 4 sweeps + 1 residual an iteration
-    assert m.launches == 200 * 2 * 3 + 5 * m.solver_stats["iterations"]
+    # grid_begin, transport and the first residual, the rigid-start test (a solve), two
+    # residuals more where it started from the free drift, then 4 sweeps + 1 residual
+    # an iteration (the free drift's included)
+    st = m.solver_stats
+    assert st["free_drift_starts"] >= 1                   # the first, from rest
+    assert m.launches == (200 * 2 * 3 + st["solves"] + 2 * st["free_drift_starts"]
+                          + 5 * st["iterations"])
 
 
 def test_issue6_kernels_on_every_backend(arch, fp_tol):

@@ -121,7 +121,8 @@ def test_unconverged_solves_are_reported_or_stop_the_run(tmp_path):
     sets = ["time.duration=360", "output.interval=120", "output.pictures=false",
             "domain.length_x=8000", "domain.length_y=8000", 'physics.strength="hibler"',
             "solver.method=\"picard\"", "solver.iterations=1", "solver.tolerance=1e-6",
-            "solver.residual_floor=0"]
+            "solver.residual_floor=0",
+            'solver.rigid_start="previous"']        # every solve exactly 1 iteration
     args = [a for s in sets for a in ("--set", s)]
     r = _cli("run", str(case), "--out", str(tmp_path / "a"), *args, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -129,6 +130,7 @@ def test_unconverged_solves_are_reported_or_stop_the_run(tmp_path):
     assert s["method"] == "picard" and s["solves"] == 2 * 40
     assert s["unconverged"] == s["solves"] and s["iterations_max"] == 1
     assert s["iterations_mean"] == 1.0 and 0 < s["relative_residual_max"]
+    assert s["free_drift_starts"] == 0
     log = (tmp_path / "a" / "run.log").read_text().splitlines()
     warnings = [line for line in log if line.startswith("warning:")]
     assert len(warnings) == 1 + 3, warnings          # the first, then one per record
@@ -144,3 +146,47 @@ def test_unconverged_solves_are_reported_or_stop_the_run(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "step 1 " in lines[0] and "did not converge" in lines[0], lines
     assert "Traceback" not in r.stderr
+
+
+def _rest_box(rule: str, tolerance: float, iterations: int) -> Model:
+    """The solver box of tools/solver_study.py at 8 km (64^2 cells), compact 0.3 m ice
+    at rest under the moving cyclone: the start where every viscosity is capped."""
+    return Model(load_case(ROOT / "cases" / "box_hunke2001.toml", [
+        "domain.length_x=512000", "domain.length_y=512000", "grid.dx=8000", "time.dt=600",
+        "time.duration=600", "ice.pattern='uniform'", "ice.thickness=0.3",
+        "ice.concentration=1.0", "current.speed=0", "solver.residual_floor=0",
+        "solver.method='picard'", f"solver.tolerance={tolerance}",
+        f"solver.iterations={iterations}", f"solver.rigid_start='{rule}'"]))
+
+
+def _first_solve(m: Model):
+    """(the result of the model's first solve, U after it); later solves take 1
+    iteration (only the first starts rigid)."""
+    seen = []
+    solve = m.solver.solve
+
+    def first(dt, x_first):
+        res = solve(dt, x_first)
+        if not seen:
+            seen.append((res, np.concatenate([m.grid.u.to_numpy().ravel(),
+                                              m.grid.v.to_numpy().ravel()])))
+            m.solver.max_iterations = 1
+        return res
+    m.solver.solve = first
+    m.step()
+    return seen[0]
+
+
+def test_a_rigid_start_converges_from_the_free_drift(cpu_arch):
+    """From rest Picard creeps: 150 iterations leave the ice far slower than the solution
+    (the scaled residual at rest is already as small as at the solution, so the
+    tolerance is neither met nor much missed).  Started from the free drift, the first
+    solve converges to 1e-3 in a few hundred iterations, at the cyclone's drift."""
+    slow = _first_solve(_rest_box("previous", 1e-3, 150))
+    res, u = _first_solve(_rest_box("free_drift", 1e-3, 1500))
+    assert not slow[0].free_drift and not slow[0].converged, slow[0]
+    assert res.free_drift and res.converged and res.iterations < 1000, res
+    top = float(np.abs(u).max())
+    assert 0.03 < top < 0.1, top
+    assert float(np.abs(slow[1]).max()) < 0.3 * top
+
