@@ -27,7 +27,7 @@ velocity was within 0.8 % of 3000 Picard iterations', while the scaled norm had 
 line solved exactly; stopped by the residual, at most ``solver.iterations`` iterations.
 Launches per iteration: 4 sweeps + 1 residual (which leaves the viscosities of U_k for the
 next sweeps: the residual replaces the viscosity launch of an unchecked iteration), plus
-one residual before the first.  With ``solver.tolerance = 0`` the iterations are not
+one residual before the first and the rigid-start test (:class:`RigidStart`).  With ``solver.tolerance = 0`` the iterations are not
 checked: exactly ``solver.iterations`` of them (viscosities + 4 sweeps each), the
 residual measured before and after.
 

@@ -25,11 +25,12 @@ def test_bench_json_and_peers():
     assert KEYS <= set(r) and set(r["phases"]) == PHASES
     assert abs(r["particles"] - 2e4) < 0.1 * 2e4
     assert r["bytes_per_particle"] <= 136 and r["fp"] == "f64"
-    # P2G, G2P and the first residual, then 4 sweeps + 1 residual per iteration, plus
+    # P2G, G2P, the first residual and the rigid-start test (the ice moves after the
+    # warm-up step: no free-drift start), then 4 sweeps + 1 residual per iteration, plus
     # one reorder every 10 steps
     its = r["solver"]["iterations_per_half_step"]
     assert 1 <= its <= 2 and r["solver"]["method"] == "picard"
-    assert 3 + 5 * its <= r["kernel_launches_per_half_step"] < 3 + 5 * its + 0.1
+    assert 4 + 5 * its <= r["kernel_launches_per_half_step"] < 4 + 5 * its + 0.1
     assert r["particle_half_steps_per_second"] * r["seconds_per_half_step"] == \
         pytest.approx(r["particles"])
     for lib in ("numpy", "numba"):
