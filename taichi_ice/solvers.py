@@ -27,9 +27,9 @@ velocity was within 0.8 % of 3000 Picard iterations', while the scaled norm had 
 line solved exactly; stopped by the residual, at most ``solver.iterations`` iterations.
 Launches per iteration: 4 sweeps + 1 residual (which leaves the viscosities of U_k for the
 next sweeps: the residual replaces the viscosity launch of an unchecked iteration), plus
-one residual before the first and the rigid-start test (:class:`RigidStart`).  With ``solver.tolerance = 0`` the iterations are not
-checked: exactly ``solver.iterations`` of them (viscosities + 4 sweeps each), the
-residual measured before and after.
+one residual before the first and the rigid-start test (:class:`RigidStart`).  With
+``solver.tolerance = 0`` the iterations are not checked: exactly ``solver.iterations`` of
+them (viscosities + 4 sweeps each), the residual measured before and after.
 
 ``jfnk``: Newton's method with FGMRES, the line sweeps as its preconditioner
 (:class:`Jfnk`, kernels/krylov.py).
@@ -168,8 +168,7 @@ class RigidStart:
 
     def __init__(self, model):
         s = model.cfg["solver"]
-        self.model, self.rule = model, s["rigid_start"]
-        self.tolerance, self.floor = s["tolerance"], s["residual_floor"]
+        self.model, self.rule, self.floor = model, s["rigid_start"], s["residual_floor"]
         self.counts = ti.field(ti.i32, 2)
 
     def rigid(self) -> bool:
