@@ -288,7 +288,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             doc="cross-isobar turning of the surface wind"),
     },
     "solver": {
-        "method": Key(str, "picard", choices=("picard", "jfnk", "mevp", "aevp"),
+        "method": Key(str, "jfnk", choices=("picard", "jfnk", "mevp", "aevp"),
                       doc="nonlinear solver of the momentum balance: picard = red-black "
                           "line sweeps; jfnk = Jacobian-free Newton-Krylov; mevp, aevp = "
                           "modified / adaptive EVP (taichi_ice/solvers.py)"),
@@ -301,7 +301,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                            doc="jfnk: zebra line-sweep iterations of the Picard matrix "
                                "per application of the preconditioner"),
         "jfnk_picard": Key(int, 1000, "", lo=0, hi=100000,
-                           doc="jfnk: most Picard iterations before the first Newton step"),
+                           doc="jfnk: most Picard iterations before the first Newton step, "
+                               "and after the last where the Newton steps stop short"),
         "jfnk_newton_start": Key(float, 0.1, "", lo=0.0, hi=1.0,
                                  doc="jfnk: Newton starts once Picard has brought the "
                                      "residual to this fraction of its initial value"),
@@ -315,10 +316,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "residual_interval": Key(int, 10, "", lo=1, hi=100000,
                                  doc="mevp / aevp: check the residual every so many "
                                      "iterations"),
-        "iterations": Key(int, 2, "", lo=1, hi=100000,
+        "iterations": Key(int, 2000, "", lo=1, hi=100000,
                           doc="most picard iterations per half-step (exactly so many "
                               "when solver.tolerance = 0)"),
-        "tolerance": Key(float, 0.01, "", lo=0.0, hi=1.0, open_hi=True,
+        "tolerance": Key(float, 1e-3, "", lo=0.0, hi=1.0, open_hi=True,
                          doc="a solve has converged when its residual norm is at most "
                              "this fraction of the residual it started from (0: run "
                              "solver.iterations unchecked)"),

@@ -305,7 +305,12 @@ class Jfnk:
       matrix, ``A(U_k) z = v`` from z = 0 -- the kernels of ``picard``;
     * backtracking line search: ``U_k + lam dU``, lam halved (at most 4 times) until
       ``||F||`` falls; a step that finds no decrease falls back to Picard iterations
-      until it does (at most 10).
+      until it does (at most 10);
+    * where ``solver.jfnk_iterations`` Newton steps leave the residual above the
+      tolerance, Picard iterations from there (at most ``solver.jfnk_picard``): near
+      the solution Newton can stall at the viscosities' kinks (measured in the 16 km
+      box: 100 Newton steps from the free drift ended at 1.08e-3 of the residual, 95
+      Picard iterations then met 1e-3).
 
     Launches per Krylov iteration: 1 + 4 ``jfnk_sweeps`` (preconditioner) + 1 (J z) + 1
     (its norm) + 2 (Gram-Schmidt twice) + 1; per Newton step 3 more and one F per
@@ -445,6 +450,12 @@ class Jfnk:
                     if f_new < fnorm or r_new <= target:
                         break
             fprev, fnorm, r = fnorm, f_new, r_new
+        picard = 0                 # Newton stopped short: Picard iterations from there
+        while not r <= target and picard < self.picard_start:
+            self.picard._sweeps(dt, first)
+            k += 1
+            picard += 1
+            r = residual(m, dt)
         return SolveResult(k, r0, r, r <= target, free)
 
 

@@ -25,11 +25,15 @@ from taichi_ice import backend  # noqa: E402
 os.environ.setdefault("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(backend.CACHE_BYTES))
 
 # The momentum solve of the tests that are about something else (land masks, output,
-# transport): 2 Picard iterations, unchecked -- the default before issue 16.  The default
-# (jfnk, converged to 1e-3) costs seconds a half-step on the Arctic at 25 km, which CI's
-# 10 minutes cannot hold; its convergence is what tests/test_solvers.py and
-# tools/validate.py measure.
+# file forcing, transport, guards): 2 Picard iterations, unchecked -- the default before
+# issue 16.  The default (jfnk, converged to 1e-3) costs seconds a half-step on the Arctic
+# at 25 km, and each new model compiles its Krylov kernels: with it everywhere the suite
+# took 12:41 here (warm kernel cache) against CI's 10 minutes.  Its convergence is what
+# tests/test_solvers.py and tools/validate.py measure; the restart tests, the shipped
+# Bohai case and the CLI's own run keep it.
+FIXED_SOLVE_TABLE = {"method": "picard", "tolerance": 0.0, "iterations": 2}
 FIXED_SOLVE = ['solver.method="picard"', "solver.tolerance=0", "solver.iterations=2"]
+FIXED_SOLVE_ARGS = [a for s in FIXED_SOLVE for a in ("--set", s)]     # for the CLI
 
 ARCHS = [a for a in os.environ.get("TAICHI_ICE_TEST_ARCHS", "cpu,vulkan").split(",") if a]
 _available: dict[str, bool] = {}

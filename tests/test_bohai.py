@@ -1,5 +1,6 @@
 """The Bohai Sea case: lon/lat geography, tide constants, the coupled ice-tide run and
 its outputs (fields with lon/lat and dates, the JZ20-2 series, the figures)."""
+import json
 import math
 import subprocess
 import sys
@@ -58,6 +59,15 @@ def bohai_run(tmp_path_factory, cpu_module):
     sim = Simulation(cfg, out)
     ds = sim.run()
     return out, ds, sim
+
+
+def test_the_shipped_case_converges_by_default(bohai_run):
+    """Issue 16: the case has no [solver] table, so it runs the package default (jfnk to
+    1e-3), and every one of its 864 solves meets that tolerance."""
+    out, _, _ = bohai_run
+    solver = json.loads((out / "summary.json").read_text())["solver"]
+    assert (solver["method"], solver["tolerance"]) == ("jfnk", 1e-3)
+    assert solver["solves"] == 2 * 432 and solver["unconverged"] == 0, solver
 
 
 def test_fields_have_lonlat_and_dates(bohai_run):

@@ -152,7 +152,7 @@ def test_vulkan_and_f32_match_cpu_f64(tmp_path):
     roundings."""
     import numpy as np
     import xarray as xr
-    from conftest import _start
+    from conftest import FIXED_SOLVE_ARGS, _start
     _start("vulkan")        # skips (or fails under CI) without a Vulkan driver
     runs = {}
     for arch, fp in (("cpu", "f64"), ("cpu", "f32"), ("vulkan", "f32"), ("vulkan", "f64")):
@@ -160,7 +160,7 @@ def test_vulkan_and_f32_match_cpu_f64(tmp_path):
         r = cli("run", str(CASE), "--arch", arch, "--fp", fp, "--set", "time.duration=90",
                 "--set", "output.interval=45", "--set", "output.pictures=false",
                 "--set", "domain.length_x=8000", "--set", "domain.length_y=8000",
-                "--out", str(tmp_path / name), cwd=tmp_path)
+                *FIXED_SOLVE_ARGS, "--out", str(tmp_path / name), cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         runs[name] = xr.open_dataset(tmp_path / name / "fields.nc")
         summary = json.loads((tmp_path / name / "summary.json").read_text())

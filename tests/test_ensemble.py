@@ -361,6 +361,7 @@ def test_wind_scale_and_perturbation_on_every_wind(arch, tmp_path):
     at the middle of the coming step), for the uniform wind (set once, so the perturbation
     must not accumulate over steps) and for the analytic Hunke wind (a kernel fills it:
     the scale-and-add kernel of model.py)."""
+    from conftest import FIXED_SOLVE_TABLE
     from taichi_ice.config import load_case
     from taichi_ice.model import Model, wind_vector
     path = tmp_path / "pert.csv"
@@ -368,7 +369,7 @@ def test_wind_scale_and_perturbation_on_every_wind(arch, tmp_path):
     du, dv = np.array([1.0, -2.0, 0.5]), np.array([0.0, 3.0, -1.0])
     write_wind_series(path, times, du, dv, "test")
     small = {"domain": {"length_x": 8000.0, "length_y": 8000.0}, "grid": {"dx": 2000.0},
-             "time": {"dt": 200.0, "duration": 1200.0}}
+             "time": {"dt": 200.0, "duration": 1200.0}, "solver": FIXED_SOLVE_TABLE}
     base = {**small, "wind": {"speed": 8.0, "direction": 200.0}}
     pert = {**small, "wind": {"speed": 8.0, "direction": 200.0, "scale": 0.75,
                               "perturbation": str(path)}}

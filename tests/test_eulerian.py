@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import taichi_ice
-from conftest import ROOT
+from conftest import FIXED_SOLVE_TABLE, ROOT
 from taichi_ice.config import ConfigError, load_case
 from taichi_ice.geo import OMEGA
 from taichi_ice.idealized import cell_fraction, pattern_value
@@ -72,7 +72,8 @@ def test_issue6_kernels_on_every_backend(arch, fp_tol):
             "time": {"dt": 1800.0, "duration": 7200.0},
             "ice": {"pattern": "ramp_x", "thickness": 1.0},
             "wind": {"kind": "hunke2001"}, "current": {"kind": "gyre", "speed": 0.1},
-            "physics": {"strength": "hibler", "coriolis": 1.46e-4}}
+            "physics": {"strength": "hibler", "coriolis": 1.46e-4},
+            "solver": FIXED_SOLVE_TABLE}       # the solvers on vulkan: test_solvers.py
     for over in (['physics.transport="eulerian"', 'physics.eulerian_scheme="van_leer"'],
                  ['physics.transport="eulerian"'],
                  ['physics.dynamics="prescribed"', 'particles.drift="midpoint"',
@@ -152,7 +153,7 @@ def test_eulerian_run_restarts_exactly_and_samples_series(cpu_arch, tmp_path):
             "wind": {"speed": 10.0, "direction": 250.0},
             "physics": {**EULER, "eulerian_scheme": "van_leer", "latitude": 75.0},
             "output": {"pictures": False, "interval": 6000.0, "series": "P@20000,20000",
-                       "checkpoint_interval": 18000.0}}
+                       "checkpoint_interval": 18000.0}, "solver": FIXED_SOLVE_TABLE}
     whole = taichi_ice.run(case, out=tmp_path / "whole")
     half = dict(case, time={"dt": 600.0, "duration": 18000.0})
     taichi_ice.run(half, out=tmp_path / "half")

@@ -4,12 +4,12 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from conftest import FIXED_SOLVE, ROOT
 from taichi_ice.config import ConfigError
 from taichi_ice.simulation import RUN_MARKER, check_run_dir
 
 SMALL = ["domain.length_x=8000", "domain.length_y=8000", "time.duration=1800",
-         "output.interval=900", "output.pictures=false"]
+         "output.interval=900", "output.pictures=false"] + FIXED_SOLVE
 
 
 def _run(*args):

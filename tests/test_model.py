@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from conftest import FIXED_SOLVE_TABLE
 from taichi_ice.analytic import free_drift
 from taichi_ice.config import load_case
 from taichi_ice.model import Model
@@ -16,6 +17,7 @@ def drift_case(concentration=0.6, **physics):
         "wind": {"speed": 12.0, "direction": 240.0},
         "current": {"speed": 0.1, "direction": 20.0},
         "physics": physics,
+        "solver": FIXED_SOLVE_TABLE,
     })
 
 

@@ -3,13 +3,14 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from conftest import FIXED_SOLVE_TABLE
 from taichi_ice.config import load_case
 from taichi_ice.model import Model
 
 BASE = {"domain": {"length_x": 20000.0, "length_y": 16000.0},
         "grid": {"dx": 2000.0}, "particles": {"per_cell": 2},
         "time": {"dt": 60.0, "duration": 600.0},
-        "physics": {"coriolis": 1.4e-4}}
+        "physics": {"coriolis": 1.4e-4}, "solver": FIXED_SOLVE_TABLE}
 
 
 def _case(**sections):

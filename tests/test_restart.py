@@ -21,6 +21,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from conftest import FIXED_SOLVE
+
 ROOT = Path(__file__).resolve().parents[1]
 CASE = ROOT / "cases" / "ridging.toml"
 T = 1800.0
@@ -175,7 +177,8 @@ def test_nan_in_forcing_stops_with_exit_3_and_a_good_checkpoint(tmp_path):
     t_bad = 1000.0
     script = tmp_path / "poison.py"
     script.write_text(NAN_SCRIPT.format(t_bad=t_bad))
-    sets = [a for s in SETTINGS + ["solver.check_interval=5"] for a in ("--set", s)]
+    sets = [a for s in SETTINGS + FIXED_SOLVE + ["solver.check_interval=5"]
+            for a in ("--set", s)]
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     r = subprocess.run([sys.executable, str(script), "run", str(CASE), "--out", str(out),
                         "--quiet", *sets], cwd=tmp_path, env=env, capture_output=True,

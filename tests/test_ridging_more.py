@@ -4,7 +4,7 @@ halves run in parallel under pytest-xdist)."""
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import FIXED_SOLVE, ROOT
 from taichi_ice.config import load_case
 from taichi_ice.simulation import Simulation
 from test_ridging import _check_ridge
@@ -36,7 +36,7 @@ def test_ridge_for_other_forcing(cpu_arch, overrides):
     case = {s: dict(t) for s, t in base.items()}
     for s, t in NARROW.items():
         case[s].update(t)
-    cfg = load_case(case, overrides)
+    cfg = load_case(case, FIXED_SOLVE + overrides)     # validate.py: every solver
     ds = Simulation(cfg, None).run()
     _check_ridge(ds, cfg)
 
