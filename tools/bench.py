@@ -5,6 +5,7 @@
     python tools/bench.py --particles 1e6 --peers       # + NumPy and Numba baselines
     python tools/bench.py --particles 1e6 --compare-deterministic   # its cost, side by side
     python tools/bench.py --particles 1e6 --compare-methods   # the momentum solvers' work
+    python tools/bench.py --compare-methods --box 8000 --warm 36 --methods picard,jfnk
 
 The basin is square, ``--per-cell`` squared particles per 1 km cell, compact 0.5 m ice
 (Shen strength) under a 10 m/s wind from 240 degrees, with Coriolis.  After ``--warm``
@@ -277,8 +278,13 @@ def compare_methods(args) -> dict:
     from taichi_ice import solvers
     from taichi_ice.model import _begin_half_step
     backend.init(args.arch, args.fp, threads=args.threads)
-    cfg = basin(args.particles, args.per_cell, args.p2g)
-    cfg["physics"]["strength"] = args.strength or "hibler"
+    if args.box:                     # the stiff case: compact ice under a moving cyclone
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        import solver_study
+        cfg = solver_study.box(args.box, 24.0, [f"solver.p2g='{args.p2g}'"])
+    else:
+        cfg = basin(args.particles, args.per_cell, args.p2g)
+        cfg["physics"]["strength"] = args.strength or "hibler"
     if args.tolerance is not None:
         cfg["solver"]["tolerance"] = args.tolerance
     if args.dt is not None:
@@ -310,7 +316,7 @@ def compare_methods(args) -> dict:
     solve("jfnk", tol * 1e-3)                    # compiled before it is timed
     ref = solve("jfnk", tol * 1e-3)[4]
     rows = {}
-    for method in chosen:
+    for method in [name for name in chosen if name in args.methods.split(",")]:
         solve(method, tol)                       # compiles this method's kernels
         runs = [solve(method, tol) for _ in range(max(args.steps, 1))]
         _, launches, res, krylov_its, u = runs[-1]
@@ -412,6 +418,12 @@ def main() -> None:
                                              "the basin's 60 s; the solve stiffens with dt)")
     ap.add_argument("--compare-methods", action="store_true",
                     help="solve one half-step with every momentum solver instead")
+    ap.add_argument("--methods", default=",".join(SCHEMA["solver"]["method"].choices),
+                    help="--compare-methods: which solvers (comma-separated; default all)")
+    ap.add_argument("--box", type=float, metavar="DX",
+                    help="--compare-methods: tools/solver_study.py's box (512 km of compact "
+                         "ice, Hibler's strength, the moving cyclone, dt 600 s) with cells "
+                         "of DX m instead of the uniform basin; --warm steps spin it up")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--table", action="store_true", help="sweep N (--sizes) and print a table")
     ap.add_argument("--sizes", help="comma-separated N for --table")

@@ -65,6 +65,47 @@ def arctic(dx: float, hours: float, solver: list) -> dict:
         f"grid.dx={dx}", "particles.per_cell=2", f"time.duration={hours * 3600}"] + solver)
 
 
+# the shipped cases at their cell size and --factor times finer: (case file, the grid keys
+# of a cell size d (the case's own d = 1), other overrides).  The Arctic starts from the
+# 25 km of issue 16's measurements with 2 x 2 particles a cell (10 km and 5 x 5 as shipped
+# is 1.6e7 particles at 4x finer: 2.6e8)
+SHIPPED = {
+    "ridging": ("ridging.toml", lambda d: [f"grid.dx={400 * d}", f"grid.dy={400 * d}"], []),
+    "bohai": ("bohai.toml", lambda d: [f"grid.dlon={0.1 * d}", f"grid.dlat={0.1 * d}"], []),
+    "arctic": ("arctic.toml", lambda d: [f"grid.dx={25000 * d}"], ["particles.per_cell=2"]),
+    "box_hunke2001": ("box_hunke2001.toml", lambda d: [f"grid.dx={16000 * d}"], []),
+}
+
+
+def shipped(hours: float, factor: float, names: list) -> dict:
+    """Each shipped case with its own solve (the package default where it has none) for
+    its first ``hours`` (at most its duration), at its cell size and ``factor`` times
+    finer: solves, unconverged solves, iterations, wall time."""
+    rows = {}
+    print("| case | cells | solver | solves | unconverged | iterations mean / max | "
+          "largest relative residual | wall s |")
+    print("|---|---|---|---|---|---|---|---|", flush=True)
+    for name in names:
+        path, grid, extra = SHIPPED[name]
+        for d in (1.0, 1.0 / factor):
+            def case(dx, h, solver, path=path, grid=grid(d), extra=extra):
+                base = load_case(ROOT / "cases" / path)
+                span = min(h * 3600, base["time"]["duration"])
+                return load_case(ROOT / "cases" / path, grid + extra + [
+                    f"time.duration={span}", "output.pictures=false"] + solver)
+            backend.restart()
+            r = run(0.0, hours, [], case)
+            label, cells = r["solver"], r["cells"]
+            rows[f"{name}/{d:g}"] = {k: r[k] for k in ("solves", "unconverged", "iterations_mean",
+                                                      "iterations_max", "wall_seconds",
+                                                      "relative_residual_max")}
+            print(f"| {name}{'' if d == 1.0 else f', {factor:g}x finer'} | {cells} | {label} | "
+                  f"{r['solves']} | {r['unconverged']} | {r['iterations_mean']:.1f} / "
+                  f"{r['iterations_max']} | {r['relative_residual_max']:.2g} | "
+                  f"{r['wall_seconds']:.1f} |", flush=True)
+    return rows
+
+
 def relative_l2(u: np.ndarray, ref: np.ndarray) -> float:
     """||u - ref|| / ||ref||, the error every table here quotes."""
     return float(np.linalg.norm(u - ref) / np.linalg.norm(ref))
@@ -76,7 +117,7 @@ def velocity(m) -> np.ndarray:
 
 def run(dx: float, hours: float, solver: list, case=box) -> dict:
     m = Model(case(dx, hours, solver))
-    n = int(round(hours * 3600 / m.dt))
+    n = int(round(min(hours * 3600, m.cfg["time"]["duration"]) / m.dt))
     snaps, wall = {}, 0.0
     for k in range(1, n + 1):
         t0 = time.perf_counter()
@@ -92,7 +133,9 @@ def run(dx: float, hours: float, solver: list, case=box) -> dict:
     return {"shear": shear, "wall_seconds": wall, "iterations_mean": st["iterations"] / st["solves"],
             "iterations_max": st["iterations_max"], "unconverged": st["unconverged"],
             "solves": st["solves"], "relative_residual_max": st["relative_max"],
-            "velocity": snaps, "speed_max": float(np.abs(snaps[n]).max())}
+            "velocity": snaps, "speed_max": float(np.abs(snaps[n]).max()),
+            "solver": f"{m.cfg['solver']['method']} to {m.cfg['solver']['tolerance']:g}",
+            "cells": f"{m.grid.nx} x {m.grid.ny}"}
 
 
 def half_step_history(dx: float, out: Path) -> dict:
@@ -197,11 +240,20 @@ def main() -> None:
                     help="instead: the shipped Arctic case at this cell size for --hours, "
                          "the case's own solver and 2 Picard iterations against the "
                          "reference")
+    ap.add_argument("--shipped", metavar="CASES",
+                    help="instead: these shipped cases (comma-separated: "
+                         + ", ".join(SHIPPED) + ") with their own solve for their first "
+                         "--hours, at their cell size and --factor times finer")
+    ap.add_argument("--factor", type=float, default=4.0)
     args = ap.parse_args()
     backend.init(args.arch)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
+    if args.shipped:
+        rows = shipped(args.hours, args.factor, args.shipped.split(","))
+        (out / "shipped.json").write_text(json.dumps(rows, indent=1))
+        return
     if args.arctic:
         dx = args.arctic
         ref = run(dx, args.hours, REFERENCE + [f"solver.tolerance={args.ref_tolerance}"],

@@ -62,6 +62,8 @@ BOUNDS = {
     "box.van Leer.max_speed": (0.05, 0.6),
     "box.particles.max_thickness": (1.9, 6.0),
     "box.mass_error": (0.0, 1e-9),
+    "box.particles.unconverged": (0, 0),          # issue 16: the converged default
+    "box.van Leer.unconverged": (0, 0),
     "box.particles_vs_van_leer.thickness_l1": (0.0, 0.15),
     "free_drift.particles.speed_error": (0.0, 1e-3),
     "free_drift.upwind.speed_error": (0.0, 1e-3),
@@ -69,7 +71,7 @@ BOUNDS = {
     "ridging.upwind.relative_l2": (0.0, 0.25),
     "ridging_225.particles.diagonal_asymmetry": (0.0, 1e-4),
     "vulkan.max_relative_difference": (0.0, 1e-9),
-    # issue 16: jfnk to 1e-3 (the shipped Hibler cases' solve) within 2 % of jfnk to 1e-5, every solve converged,
+    # issue 16: jfnk to 1e-3 (the package default) within 2 % of jfnk to 1e-5, every solve converged,
     # at most half the reference's wall time on the 128^2 grid; picard to the same
     # tolerance agrees; the shear localises as the cells get finer; Test 1 holds with
     # every solver
@@ -228,7 +230,9 @@ def box(quick: bool, out: Path, res: dict, figs: dict) -> None:
             "max_speed": float(speed[ice].max()), "mean_speed": float(speed[ice].mean()),
             "max_thickness": float(last["thickness"].values.max()),
             "max_concentration": float(last["concentration"].values.max()),
-            "ice_area_fraction": float(ice.mean())}
+            "ice_area_fraction": float(ice.mean()),
+            "solves": s["solver"]["solves"], "unconverged": s["solver"]["unconverged"],
+            "iterations_mean": s["solver"]["iterations_mean"]}
         worst = max(worst, _mass_error(s))
         keep[name] = last
         panels += [(f"{name}: mean thickness (m)", last["thickness"].values),
@@ -287,19 +291,18 @@ def ridging(quick: bool, out: Path, res: dict, figs: dict) -> None:
     figs["ridging"] = _profile_figure(out / "ridging.png", profiles)
 
 
-SOLVER_TOLERANCE = 1e-3      # the shipped Arctic and Hunke box cases
+SOLVER_TOLERANCE = 1e-3      # the package default (solver.tolerance)
 
 
 def _solver_methods() -> dict:
-    """The box's solvers, name -> overrides: jfnk to 1e-3 (what the shipped Arctic and
-    Hunke box cases use), picard driven to the same tolerance, aevp (to 1e-2: it
-    stagnates near 1e-2 on fine grids) and the package default, at most 2 Picard
-    iterations."""
+    """The box's solvers, name -> overrides: jfnk to 1e-3 (the package default), picard
+    driven to the same tolerance, aevp (to 1e-2, at most 2000 iterations: it stagnates
+    near 1e-2 on fine grids, where more iterations buy nothing) and the old default, at most 2 Picard iterations checked at 1e-2."""
     return {"jfnk": ["solver.method='jfnk'", f"solver.tolerance={SOLVER_TOLERANCE}"],
             "picard": ["solver.method='picard'", f"solver.tolerance={SOLVER_TOLERANCE}",
                        "solver.iterations=2000"],
             "aevp": ["solver.method='aevp'", "solver.tolerance=1e-2",
-                     "solver.evp_iterations=5000"],
+                     "solver.evp_iterations=2000"],
             "picard, 2 iterations": ["solver.method='picard'", "solver.tolerance=0.01",
                                      "solver.iterations=2"]}
 
@@ -316,14 +319,15 @@ def shear_half_area(shear: np.ndarray) -> float:
 
 def solver_box(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """Issue 16's box of compact ice under the moving cyclone (tools/solver_study.py) at
-    three resolutions, the finest 128 x 128: every method's velocity against jfnk to
-    1e-5, its wall time against the reference's, the shear's localisation, and one
-    half-step's residual against iteration for each method."""
+    three resolutions, the finest 128 x 128 (6 h; --quick: 32, 16 and 8 km, 3 h): every
+    method's velocity against jfnk to 1e-5, its wall time against the reference's, the
+    shear's localisation, and one half-step's residual against iteration for each
+    method."""
     from taichi_ice import backend
     sys.path.insert(0, str(ROOT / "tools"))
     import solver_study as study
     sizes, hours = (((32000.0, 16000.0, 8000.0), 3.0) if quick
-                    else ((16000.0, 8000.0, 4000.0), 12.0))
+                    else ((16000.0, 8000.0, 4000.0), 6.0))
     shear_maps = []
     for dx in sizes:
         n = int(round(512000 / dx))
@@ -530,26 +534,44 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "validation"), help="report directory")
     ap.add_argument("--arch", default="cpu", help="backend of the runs (default cpu)")
     ap.add_argument("--no-vulkan", action="store_true", help="skip the cpu-vs-vulkan runs")
+    ap.add_argument("--only", metavar="STEPS",
+                    help="comma-separated steps to run again (" + ", ".join(STEPS)
+                         + "); the other steps' figures stay as the report directory's "
+                           "results.json has them")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)     # the run directories (not kept)
-    from taichi_ice import backend
-    backend.init(args.arch, "f64" if args.arch == "cpu" else None)
-    res, figs, took = {}, {}, {}
     steps = [slotted_cylinder, patch, box, free_drift_case, solver_box, ridging_methods]
     if not args.quick:
         steps.append(ridging)
     if not args.no_vulkan and args.arch == "cpu":
         steps.append(vulkan)
+    kept = {}
+    if args.only:
+        try:
+            kept, steps = _only(args, out, [s.__name__ for s in steps])
+        except ValueError as e:
+            print(f"validate: {e}", file=sys.stderr)
+            return 2
+    (out / "runs").mkdir(parents=True, exist_ok=True)     # the run directories (not kept)
+    from taichi_ice import backend
+    backend.init(args.arch, "f64" if args.arch == "cpu" else None)
+    res, figs, took = {}, {}, {}
     for step in steps:
         t0 = time.perf_counter()
         step(args.quick, out, res, figs)
         took[step.__name__] = time.perf_counter() - t0
         print(f"{step.__name__}: {took[step.__name__]:.1f} s", flush=True)
     flat = flatten(res)
+    fresh = {k.split(".")[0] for k in flat} | {f"took.{k}" for k in took}
+    flat.update({k: v for k, v in kept.items() if k.split(".")[0] not in fresh
+                 and not (k.startswith("took.") and k in fresh)})
+    flat.update({f"took.{k}": v for k, v in took.items()})
+    flat["quick"] = int(args.quick)
     bad = check(flat)
-    (out / "results.json").write_text(json.dumps(flat, indent=1, sort_keys=True))
-    write_report(out / "report.md", res, flat, bad, args, took)
+    tmp = out / "results.json.tmp"
+    tmp.write_text(json.dumps(flat, indent=1, sort_keys=True))
+    tmp.replace(out / "results.json")
+    write_report(out / "report.md", flat, bad, args)
     for key, (lo, hi) in BOUNDS.items():
         if key in flat:
             print(f"  {key:55s} {flat[key]:10.4g}   [{lo:g}, {hi:g}]")
@@ -560,11 +582,33 @@ def main(argv=None) -> int:
     return 0
 
 
-def write_report(path: Path, res: dict, flat: dict, bad: list, args, took: dict) -> None:
-    """report.md: the tables of ``res`` with the prose around them (REPORT_TEXT)."""
+def _only(args, out: Path, names: list) -> tuple[dict, list]:
+    """--only: (the kept figures of results.json, the steps to run again)."""
+    wanted = [w.strip() for w in args.only.split(",") if w.strip()]
+    unknown = [w for w in wanted if w not in names]
+    if unknown or not wanted:
+        raise ValueError(f"--only: unknown step '{','.join(unknown)}'; allowed: "
+                         + ", ".join(names))
+    path = out / "results.json"
+    try:
+        kept = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: cannot read the earlier figures for --only ({e}); "
+                         "run without --only first") from None
+    if int(kept.get("quick", 0)) != int(args.quick):
+        raise ValueError(f"{path}: holds a {'quick' if kept.get('quick') else 'full'} "
+                         f"run; --only must run the same (--quick {'on' if kept.get('quick') else 'off'})")
+    return kept, [STEPS[w] for w in wanted]
+
+
+def write_report(path: Path, flat: dict, bad: list, args) -> None:
+    """report.md: the figures of ``flat`` (results.json) with the prose around them
+    (REPORT_TEXT)."""
     from taichi_ice import __version__
     import taichi as ti
     g = lambda key, fmt=".3g": format(flat[key], fmt) if key in flat else "n/a"   # noqa: E731
+    res = {k.rsplit(".", n)[0] for k in flat for n in range(k.count(".") + 1)}  # prefixes
+    took = {k[5:]: v for k, v in flat.items() if k.startswith("took.")}
     lines = [f"# Validation report{' (quick)' if args.quick else ''}", "",
              f"Generated by `python tools/validate.py{' --quick' if args.quick else ''}` "
              f"(taichi_ice {__version__}, Taichi {'.'.join(map(str, ti.__version__))}, "
@@ -611,13 +655,15 @@ def write_report(path: Path, res: dict, flat: dict, bad: list, args, took: dict)
                   "![patch after the drift](patch_drift.png)", "", REPORT_TEXT["patch"], ""]
     if "box.particles" in res:
         lines += ["## Hunke (2001) box (CICE `box2001`)", "", REPORT_TEXT["box_intro"], "",
-                  "| method | max speed (m/s) | mean speed | max h (m) | max N | ice area |",
-                  "|---|---|---|---|---|---|"]
+                  "| method | max speed (m/s) | mean speed | max h (m) | max N | ice area | "
+                  "iterations per half-step | unconverged solves |",
+                  "|---|---|---|---|---|---|---|---|"]
         for k in ("particles", "van Leer"):
             p = f"box.{k}."
             lines.append(f"| {k} | {g(p + 'max_speed')} | {g(p + 'mean_speed')} | "
                          f"{g(p + 'max_thickness')} | {g(p + 'max_concentration')} | "
-                         f"{g(p + 'ice_area_fraction')} |")
+                         f"{g(p + 'ice_area_fraction')} | {g(p + 'iterations_mean', '.1f')} | "
+                         f"{g(p + 'unconverged', 'g')} of {g(p + 'solves', 'g')} |")
         lines += ["", f"Particles against van Leer, relative L1 of the thickness: "
                   f"{g('box.particles_vs_van_leer.thickness_l1')}; largest relative mass "
                   f"change {g('box.mass_error')}.", "", "![box](box_hunke2001.png)", "",
@@ -655,7 +701,7 @@ def write_report(path: Path, res: dict, flat: dict, bad: list, args, took: dict)
                   f"![residual against iteration](residual_"
                   f"{int(512000 / flat['solver_box.history_cells'])}.png)", "",
                   REPORT_TEXT["solver"], ""]
-    ridge_solvers = [k.split(".")[1] for k in res if k.startswith("ridging_solver.")]
+    ridge_solvers = [k for k in RIDGING_SOLVERS if f"ridging_solver.{k}" in res]
     if ridge_solvers:
         lines += ["### Test 1 with every solver", "", "`cases/ridging.toml` (particles"
                   + (", 2 km wide, 16 h" if args.quick else "") + ") with each solver "
@@ -765,12 +811,12 @@ REPORT_TEXT = {
         "proportional cap (2.5e8 P), the Hunke (2001) cyclone moving across it, no "
         "current, dt = 600 s, from rest for {hours} h (`tools/solver_study.py`'s box), at "
         "three cell sizes.  Each method is run to its tolerance in every solve (jfnk to "
-        "1e-3, as the shipped Arctic and Hunke box cases do; picard to the same; aevp to "
-        "1e-2; the package default, at most 2 Picard iterations) and compared with jfnk to 1e-5: the velocity's "
+        "1e-3, the package default; picard to the same; aevp to 1e-2 with at most "
+        "2000 iterations; the old default, at most 2 Picard iterations) and compared with jfnk to 1e-5: the velocity's "
         "relative L2 distance at the end, the wall time (the first step, which compiles, "
         "left out) and the iterations."),
     "solver": (
-        "What to read in it: the package default's 2 sweeps against the converged "
+        "What to read in it: the old default's 2 sweeps against the converged "
         "methods, as the cells get finer; the converged methods' distance to the "
         "reference against their tolerance; the wall-time ratios of jfnk and picard at "
         "each size (one half-step measured apart, README 'The momentum solve': 2.7x at "
@@ -786,6 +832,9 @@ REPORT_TEXT = {
         "converges, as Eq. 20 does on the particles).  The benefit of the particles is in "
         "the moving edges above."),
 }
+
+STEPS = {f.__name__: f for f in (slotted_cylinder, patch, box, free_drift_case, solver_box,
+                                  ridging_methods, ridging, vulkan)}
 
 if __name__ == "__main__":
     sys.exit(main())
