@@ -410,13 +410,7 @@ class Jfnk:
         m, g = self.model, self.model.grid
         r0, r, k, free = self.picard.start.begin(dt, first)
         target = max(self.tolerance * r0, self.floor)
-        picard = 0
-        start = max(target, self.newton_start * r0)
-        while not r <= start and picard < self.picard_start:
-            self.picard._sweeps(dt, first)
-            k += 1
-            picard += 1
-            r = residual(m, dt)
+        r, k = self._picard_until(dt, first, max(target, self.newton_start * r0), r, k)
         if r <= target:
             return SolveResult(k, r0, r, True, free)
         r, fnorm = self._evaluate(dt)
@@ -450,13 +444,19 @@ class Jfnk:
                     if f_new < fnorm or r_new <= target:
                         break
             fprev, fnorm, r = fnorm, f_new, r_new
-        picard = 0                 # Newton stopped short: Picard iterations from there
-        while not r <= target and picard < self.picard_start:
+        r, k = self._picard_until(dt, first, target, r, k)   # Newton stopped short
+        return SolveResult(k, r0, r, r <= target, free)
+
+    def _picard_until(self, dt: float, first: bool, goal: float, r: float, k: int):
+        """Picard iterations until the residual ``r`` is at most ``goal`` or
+        ``solver.jfnk_picard`` of them: (the residual, ``k`` + the iterations)."""
+        for _ in range(self.picard_start):
+            if r <= goal:
+                break
             self.picard._sweeps(dt, first)
             k += 1
-            picard += 1
-            r = residual(m, dt)
-        return SolveResult(k, r0, r, r <= target, free)
+            r = residual(self.model, dt)
+        return r, k
 
 
 METHODS = {"picard": Picard, "jfnk": Jfnk, "mevp": lambda m: Evp(m, False),
