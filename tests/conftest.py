@@ -32,7 +32,7 @@ os.environ.setdefault("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(backend.CACHE_BY
 # tests/test_solvers.py and tools/validate.py measure; the restart tests, the shipped
 # Bohai case and the CLI's own run keep it.
 FIXED_SOLVE_TABLE = {"method": "picard", "tolerance": 0.0, "iterations": 2}
-FIXED_SOLVE = ['solver.method="picard"', "solver.tolerance=0", "solver.iterations=2"]
+FIXED_SOLVE = [f"solver.{k}={v!r}" for k, v in FIXED_SOLVE_TABLE.items()]   # overrides
 FIXED_SOLVE_ARGS = [a for s in FIXED_SOLVE for a in ("--set", s)]     # for the CLI
 
 ARCHS = [a for a in os.environ.get("TAICHI_ICE_TEST_ARCHS", "cpu,vulkan").split(",") if a]
