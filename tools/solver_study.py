@@ -89,10 +89,8 @@ def shipped(hours: float, factor: float, names: list) -> dict:
         path, grid, extra = SHIPPED[name]
         for d in (1.0, 1.0 / factor):
             def case(dx, h, solver, path=path, grid=grid(d), extra=extra):
-                base = load_case(ROOT / "cases" / path)
-                span = min(h * 3600, base["time"]["duration"])
-                return load_case(ROOT / "cases" / path, grid + extra + [
-                    f"time.duration={span}", "output.pictures=false"] + solver)
+                # the case's own duration: run() stops at the earlier of it and h
+                return load_case(ROOT / "cases" / path, grid + extra + solver)
             backend.restart()
             r = run(0.0, hours, [], case)
             label, cells = r["solver"], r["cells"]

@@ -574,9 +574,8 @@ def main(argv=None) -> int:
         took[step.__name__] = time.perf_counter() - t0
         print(f"{step.__name__}: {took[step.__name__]:.1f} s", flush=True)
     flat = flatten(res)
-    fresh = {k.split(".")[0] for k in flat} | {f"took.{k}" for k in took}
-    flat.update({k: v for k, v in kept.items() if k.split(".")[0] not in fresh
-                 and not (k.startswith("took.") and k in fresh)})
+    fresh = {k.split(".")[0] for k in flat}         # the steps' own figures replace theirs
+    flat.update({k: v for k, v in kept.items() if k.split(".")[0] not in fresh})
     flat.update({f"took.{k}": v for k, v in took.items()})
     flat["quick"] = int(args.quick)
     if args.only:           # every step re-run since the last whole run
