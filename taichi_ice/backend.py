@@ -21,6 +21,43 @@ CACHE_BYTES = 1 << 30
 _state: dict = {}
 
 
+def _memoise_source_positions() -> None:
+    """Taichi's AST transformer formats a source excerpt with a caret line (``^^^``,
+    wrapped by ``textwrap``) for every expression and statement of every kernel it
+    transforms, to attach as debug info -- also when the kernel then comes from the
+    offline cache, and again for every new template instance (each new model's fields).
+    Measured: half of the transform's time and a quarter of a small test's (40 x 40 cells,
+    two models, 60 steps each).  The excerpt depends only on the source position, so it
+    is kept per position: the same strings, each formatted once per process.  Skipped
+    (Taichi unchanged) where Taichi's internals differ from 1.7's."""
+    try:
+        from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    except ImportError:
+        return
+    original = getattr(ASTTransformerContext, "get_pos_info", None)
+    if original is None or getattr(original, "_memoised", False):
+        return
+    memo: dict = {}
+
+    def get_pos_info(self, node):
+        try:
+            body = getattr(node, "body", None)
+            first = body[0].lineno if isinstance(body, list) and body else None
+            key = (self.file, self.lineno_offset, self.func.func.__name__, self.indent,
+                   type(node).__name__, node.lineno, node.end_lineno, node.col_offset,
+                   node.end_col_offset, first, self.src[node.lineno - 1])
+        except (AttributeError, IndexError, TypeError):
+            return original(self, node)
+        info = memo.get(key)
+        if info is None:
+            info = memo[key] = original(self, node)
+        return info
+
+    get_pos_info._memoised = True
+    get_pos_info.__wrapped__ = original
+    ASTTransformerContext.get_pos_info = get_pos_info
+
+
 class BackendError(RuntimeError):
     """The requested backend cannot be used in this process."""
 
@@ -67,6 +104,7 @@ def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -
         kwargs["log_level"] = ti.WARN
     if threads and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
+    _memoise_source_positions()
     with contextlib.redirect_stdout(io.StringIO()):   # ti.init prints its arch to stdout
         ti.init(**kwargs)
     got = ti.lang.impl.current_cfg().arch

@@ -85,6 +85,19 @@ def pytest_generate_tests(metafunc):
         metafunc.parametrize("arch", archs, indirect=True, scope="session")
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _fresh_taichi_per_module():
+    """Taichi again from scratch at the start of every test file, so the fields a file
+    makes get the same ids whatever ran before it in the process.  Taichi's kernel cache
+    is keyed by them: without this, a file's kernels were found in the cache only when
+    the worker had run the same files before it, which under pytest-xdist depends on
+    timing (measured: the cpu free-drift test 26 s alone, 57 s after another test file,
+    compiling 160 kernels again; the suite 8 to 15.6 minutes on the same commit)."""
+    if backend.current():
+        backend.restart()
+    yield
+
+
 @pytest.fixture(scope="session")
 def arch(request):
     return _start(request.param)

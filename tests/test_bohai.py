@@ -1,6 +1,5 @@
 """The Bohai Sea case: lon/lat geography, tide constants, the coupled ice-tide run and
 its outputs (fields with lon/lat and dates, the JZ20-2 series, the figures)."""
-import json
 import math
 import subprocess
 import sys
@@ -9,7 +8,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from conftest import ROOT
+from conftest import FIXED_SOLVE, ROOT
 from taichi_ice.config import ConfigError, load_case
 
 CASE = ROOT / "cases" / "bohai.toml"
@@ -52,22 +51,40 @@ def test_geography_land_water_depth_metric(geo):
 
 @pytest.fixture(scope="module")
 def bohai_run(tmp_path_factory, cpu_module):
-    """The case as shipped, 72 h (about 40 s here)."""
+    """The case as shipped, 72 h (about 40 s here), with the tests' fixed solve (its own,
+    jfnk to 1e-3, takes three times as long: the two tests below run it)."""
     from taichi_ice.simulation import Simulation
     out = tmp_path_factory.mktemp("bohai")
-    cfg = load_case(CASE)
+    cfg = load_case(CASE, FIXED_SOLVE)
     sim = Simulation(cfg, out)
     ds = sim.run()
     return out, ds, sim
 
 
-def test_the_shipped_case_converges_by_default(bohai_run):
+def _default_solve(hours: float) -> dict:
+    """The shipped case's first ``hours`` with its own solve: the solver's counters."""
+    from taichi_ice.model import Model
+    m = Model(load_case(CASE))
+    assert (m.cfg["solver"]["method"], m.cfg["solver"]["tolerance"]) == ("jfnk", 1e-3)
+    for _ in range(int(round(hours * 3600.0 / m.dt))):
+        m.step()
+    return m.solver_stats
+
+
+def test_the_shipped_case_converges_by_default(cpu_arch):
     """Issue 16: the case has no [solver] table, so it runs the package default (jfnk to
-    1e-3), and every one of its 864 solves meets that tolerance."""
-    out, _, _ = bohai_run
-    solver = json.loads((out / "summary.json").read_text())["solver"]
-    assert (solver["method"], solver["tolerance"]) == ("jfnk", 1e-3)
-    assert solver["solves"] == 2 * 432 and solver["unconverged"] == 0, solver
+    1e-3), and every solve of its first 12 h meets that tolerance (all 72 h: the slow
+    layer)."""
+    st = _default_solve(12.0)
+    assert st["solves"] == 2 * 72 and st["unconverged"] == 0, st
+    assert 0.0 < st["relative_max"] <= 1e-3, st
+
+
+@pytest.mark.slow
+def test_the_shipped_case_converges_by_default_for_72_hours(cpu_arch):
+    st = _default_solve(72.0)
+    assert st["solves"] == 2 * 432 and st["unconverged"] == 0, st
+    assert 0.0 < st["relative_max"] <= 1e-3, st
 
 
 def test_fields_have_lonlat_and_dates(bohai_run):

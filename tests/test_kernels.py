@@ -474,3 +474,34 @@ def test_deformation_rates_of_a_linear_velocity(arch, fp_tol):
     g.set_mask(mask)
     snap = grid_snapshot(m)
     assert snap["divergence"][5, 4] == 0.0 and snap["shear"][5, 4] == 0.0
+
+
+def test_source_positions_are_memoised_and_unchanged(cpu_arch):
+    """backend keeps Taichi's per-node source excerpts per position: the same string as
+    Taichi's own formatting, and a compile error still points at the line with carets."""
+    import ast
+    from types import SimpleNamespace
+
+    from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    get = ASTTransformerContext.get_pos_info
+    assert getattr(get, "_memoised", False)
+
+    class Ctx:                                  # what get_pos_info reads of a context
+        file, lineno_offset, indent = "k.py", 10, 4
+        src = ["    x = a + b", "    for i in range(3):", "        y = i"]
+        func = SimpleNamespace(func=SimpleNamespace(__name__="k"))
+
+    tree = ast.parse("x = a + b\nfor i in range(3):\n    y = i\n")
+    for node in (tree.body[0], tree.body[0].value, tree.body[1]):
+        mine = get(Ctx(), node)
+        assert mine == get.__wrapped__(Ctx(), node) and mine is get(Ctx(), node)
+        assert mine.startswith(f'File "k.py", line {node.lineno + 10}, in k:')
+    assert "^^^^^" in get(Ctx(), tree.body[0].value)
+
+    @ti.kernel
+    def broken() -> ti.f64:
+        return undefined_name + 1.0        # noqa: F821
+
+    with pytest.raises(Exception) as err:
+        broken()
+    assert "undefined_name" in str(err.value) and "^" in str(err.value)
