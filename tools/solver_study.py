@@ -77,14 +77,19 @@ SHIPPED = {
 }
 
 
-def shipped(hours: float, factor: float, names: list) -> dict:
+def shipped(hours: float, factor: float, names: list, reference: float = 0.0) -> dict:
     """Each shipped case with its own solve (the package default where it has none) for
     its first ``hours`` (at most its duration), at its cell size and ``factor`` times
-    finer: solves, unconverged solves, iterations, wall time."""
+    finer: solves, unconverged solves, iterations, wall time; with ``reference`` > 0 also
+    the velocity's relative L2 distance at the end to the same run with :data:`REFERENCE`
+    iterated to that tolerance (issue 16's criterion: within 1 %)."""
     rows = {}
     print("| case | cells | solver | solves | unconverged | iterations mean / max | "
-          "largest relative residual | wall s |")
-    print("|---|---|---|---|---|---|---|---|", flush=True)
+          "largest relative residual | wall s |"
+          + (f" velocity error (reference: jfnk to {reference:g}) | reference wall s |"
+             if reference > 0 else ""))
+    print("|---|---|---|---|---|---|---|---|" + ("---|---|" if reference > 0 else ""),
+          flush=True)
     for name in names:
         path, grid, extra = SHIPPED[name]
         for d in (1.0, 1.0 / factor):
@@ -94,13 +99,24 @@ def shipped(hours: float, factor: float, names: list) -> dict:
             backend.restart()
             r = run(0.0, hours, [], case)
             label, cells = r["solver"], r["cells"]
-            rows[f"{name}/{d:g}"] = {k: r[k] for k in ("solves", "unconverged", "iterations_mean",
-                                                      "iterations_max", "wall_seconds",
-                                                      "relative_residual_max")}
+            row = {k: r[k] for k in ("solves", "unconverged", "iterations_mean",
+                                     "iterations_max", "wall_seconds",
+                                     "relative_residual_max")}
+            tail = ""
+            if reference > 0:
+                backend.restart()
+                ref = run(0.0, hours, REFERENCE + [f"solver.tolerance={reference}"], case)
+                last = max(r["velocity"])
+                row["velocity_error"] = relative_l2(r["velocity"][last], ref["velocity"][last])
+                row["reference_wall_seconds"] = ref["wall_seconds"]
+                row["reference_unconverged"] = ref["unconverged"]
+                tail = (f" {100 * row['velocity_error']:.2g} % | {ref['wall_seconds']:.1f} "
+                        f"({ref['unconverged']} of {ref['solves']} short) |")
+            rows[f"{name}/{d:g}"] = row
             print(f"| {name}{'' if d == 1.0 else f', {factor:g}x finer'} | {cells} | {label} | "
                   f"{r['solves']} | {r['unconverged']} | {r['iterations_mean']:.1f} / "
                   f"{r['iterations_max']} | {r['relative_residual_max']:.2g} | "
-                  f"{r['wall_seconds']:.1f} |", flush=True)
+                  f"{r['wall_seconds']:.1f} |" + tail, flush=True)
     return rows
 
 
@@ -243,13 +259,16 @@ def main() -> None:
                          + ", ".join(SHIPPED) + ") with their own solve for their first "
                          "--hours, at their cell size and --factor times finer")
     ap.add_argument("--factor", type=float, default=4.0)
+    ap.add_argument("--shipped-reference", action="store_true",
+                    help="with --shipped: also each run against jfnk to --ref-tolerance")
     args = ap.parse_args()
     backend.init(args.arch)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
     if args.shipped:
-        rows = shipped(args.hours, args.factor, args.shipped.split(","))
+        rows = shipped(args.hours, args.factor, args.shipped.split(","),
+                       args.ref_tolerance if args.shipped_reference else 0.0)
         (out / "shipped.json").write_text(json.dumps(rows, indent=1))
         return
     if args.arctic:
