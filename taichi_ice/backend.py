@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import contextlib
 import io
+import linecache
 import os
+import sys
 
 import taichi as ti
 
@@ -56,6 +58,69 @@ def _memoise_source_positions() -> None:
     get_pos_info._memoised = True
     get_pos_info.__wrapped__ = original
     ASTTransformerContext.get_pos_info = get_pos_info
+    _memoise_sources()
+
+
+def _memoise_sources() -> None:
+    """Taichi looks a kernel's source up again (``inspect``, which walks every module
+    loaded) at every new template instance: a sixth of the transform.  A function's source
+    file and lines do not change in a process (as Python's own ``linecache`` assumes), so
+    they are kept per function.  Skipped where Taichi's internals differ from 1.7's."""
+    try:
+        from taichi.lang import kernel_impl
+    except ImportError:
+        return
+    for name in ("getsourcefile", "getsourcelines"):
+        original = getattr(kernel_impl, name, None)
+        if original is None or getattr(original, "_memoised", False):
+            continue
+        memo: dict = {}
+
+        def lookup(obj, original=original, memo=memo):
+            try:
+                return memo[obj]
+            except KeyError:
+                got = memo[obj] = original(obj)
+                return got
+            except TypeError:                    # not hashable: as Taichi does
+                return original(obj)
+
+        lookup._memoised = True
+        lookup.__wrapped__ = original
+        setattr(kernel_impl, name, lookup)
+
+
+def _cheap_class_check() -> None:
+    """``@ti.kernel`` asks whether it decorates a method by reading the source line of the
+    calling frame through ``inspect.getframeinfo``, which walks every loaded module for
+    each of our ~220 kernels: 1.5 s of every process's import.  The same line comes from
+    ``linecache`` directly.  Done at import (before our kernels are decorated), without
+    initialising Taichi; skipped where Taichi's internals differ from 1.7's."""
+    try:
+        from taichi.lang import kernel_impl
+    except ImportError:
+        return
+    original = getattr(kernel_impl, "_inside_class", None)
+    patterns = getattr(kernel_impl, "_KERNEL_CLASS_STACKFRAME_STMT_RES", None)
+    if original is None or patterns is None or getattr(original, "_memoised", False):
+        return
+
+    def inside_class(level_of_class_stackframe):
+        try:
+            frame = sys._getframe(level_of_class_stackframe)   # as Taichi's own
+            line = linecache.getline(frame.f_code.co_filename, frame.f_lineno).strip()
+        except ValueError:
+            return False
+        if not line:                         # no source (an interactive session)
+            return original(level_of_class_stackframe + 1)
+        return any(p.match(line) for p in patterns)
+
+    inside_class._memoised = True
+    inside_class.__wrapped__ = original
+    kernel_impl._inside_class = inside_class
+
+
+_cheap_class_check()
 
 
 class BackendError(RuntimeError):

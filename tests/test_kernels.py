@@ -505,3 +505,16 @@ def test_source_positions_are_memoised_and_unchanged(cpu_arch):
     with pytest.raises(Exception) as err:
         broken()
     assert "undefined_name" in str(err.value) and "^" in str(err.value)
+    # the source lookups and the method check: the same answers as Taichi's own
+    from taichi.lang import kernel_impl
+    for name in ("getsourcefile", "getsourcelines"):
+        f = getattr(kernel_impl, name)
+        assert f._memoised and f(broken.__wrapped__) == f.__wrapped__(broken.__wrapped__)
+    assert kernel_impl._inside_class._memoised
+
+    @ti.data_oriented
+    class Holder:
+        @ti.kernel
+        def three(self) -> ti.i32:
+            return 3
+    assert Holder().three() == 3
