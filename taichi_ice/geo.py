@@ -105,15 +105,21 @@ def read_bathymetry(path: str, key: str = "ocean.bathymetry"):
 
 
 def interpolate_depth(lon, lat, depth, lon_c, lat_c, where: str) -> np.ndarray:
-    """Bilinear depth at the cell centres, the source's land filled from its water first."""
+    """Bilinear depth at the cell centres, the source's land filled from its water first.
+    The file's points are the centres of its cells, so it covers half a spacing beyond
+    its outermost points; there the outermost value holds (a model grid finer than the
+    file's has centres nearer the domain's edge than the file's first points: the shipped
+    Bohai bathymetry, 1/12 degree from 117.542 E, under 0.025 degree cells from 117.5125)."""
     valid = np.isfinite(depth) & (depth > 0.0)
     if not valid.any():
         raise ConfigError(f"{where}: no water (depth > 0) in the file")
     full = fill_from_nearest(depth, valid)
     for name, c, src in (("longitude", lon_c, lon), ("latitude", lat_c, lat)):
-        if c.min() < src[0] - 1e-9 or c.max() > src[-1] + 1e-9:
-            raise ConfigError(f"{where}: the file's {name} {src[0]:g} .. {src[-1]:g} does "
-                              f"not cover the domain's cell centres {c.min():g} .. {c.max():g}")
+        lo, hi = src[0] - 0.5 * (src[1] - src[0]), src[-1] + 0.5 * (src[-1] - src[-2])
+        if c.min() < lo - 1e-9 or c.max() > hi + 1e-9:
+            raise ConfigError(f"{where}: the file's {name} {src[0]:g} .. {src[-1]:g} (its "
+                              f"cells {lo:g} .. {hi:g}) does not cover the domain's cell "
+                              f"centres {c.min():g} .. {c.max():g}")
     fi = np.clip(np.interp(lon_c, lon, np.arange(len(lon))), 0, len(lon) - 1)
     fj = np.clip(np.interp(lat_c, lat, np.arange(len(lat))), 0, len(lat) - 1)
     i0 = np.minimum(fi.astype(int), len(lon) - 2)

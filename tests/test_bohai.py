@@ -242,6 +242,13 @@ def test_bathymetry_reader(tmp_path):
     np.testing.assert_allclose(got[:, 0], 10 + 2 * (np.array([119.03, 120.0]) - 118) + 3 * 0.51)
     with pytest.raises(ConfigError, match="does not cover"):
         interpolate_depth(lon, lat, depth, np.array([110.0]), np.array([38.0]), "t")
+    # the file's cells reach half a spacing beyond its first and last points, where the
+    # outermost value holds (a finer model grid's edge centres); beyond that, refused
+    half = 0.5 * (lon[1] - lon[0])
+    edge = interpolate_depth(lon, lat, lin, np.array([lon[0] - 0.9 * half]), lat[:1], "t")
+    assert edge[0, 0] == lin[0, 0]
+    with pytest.raises(ConfigError, match="its cells"):
+        interpolate_depth(lon, lat, lin, np.array([lon[0] - 1.1 * half]), lat[:1], "t")
     ds = xr.Dataset({"depth": (("lat", "lon"), np.ones((3, 4)), {"units": "feet"})},
                     coords={"lat": [1.0, 2.0, 3.0], "lon": [1.0, 2.0, 3.0, 4.0]})
     ds.to_netcdf(tmp_path / "ft.nc")

@@ -53,19 +53,21 @@ def test_free_drift_speed_of_the_ridging_case():
     assert abs(u - 0.3029) < 5e-4 and abs(v) < 1e-12
 
 
-def test_mass_conserved_and_particles_stay_off_the_walls(arch, fp_tol):
-    """Ice driven into a corner for two hours (one on software Vulkan, where a step costs
-    ten times the cpu's): particle masses never change, the grid holds the particles'
-    mass, and no particle reaches a wall or piles onto another."""
+def test_mass_conserved_and_particles_stay_off_the_walls(cpu_arch):
+    """Ice driven into a corner for two hours: particle masses never change, the grid
+    holds the particles' mass, and no particle reaches a wall or piles onto another.
+    On cpu only (it was also an hour on software Vulkan, 50 s of CI): the same kernels on
+    vulkan in f64 give the cpu's fields to 1e-9 of their maxima with walls, ridging and
+    the pressure (tests/test_cli.py::test_vulkan_and_f32_match_cpu_f64)."""
     cfg = drift_case(concentration=1.0, coriolis=0.0)
     m = Model(cfg)
     mass0 = m.particles.mass.to_numpy().copy()
-    for _ in range(120 if arch == "cpu" else 60):
+    for _ in range(120):
         m.step()
     p = m.particles.to_numpy()
     np.testing.assert_array_equal(p["mass"], mass0)
     total = mass0.sum()
-    assert abs(m.grid_mass() - total) <= max(1e-6, 50 * fp_tol) * total
+    assert abs(m.grid_mass() - total) <= 1e-6 * total
     assert p["x"].min() > 0.0 and p["x"].max() < 40000.0
     assert p["y"].min() > 0.0 and p["y"].max() < 40000.0
     # piled ice is thicker but bounded: the pressure stops it long before a pile-up
