@@ -52,7 +52,7 @@ def test_geography_land_water_depth_metric(geo):
 @pytest.fixture(scope="module")
 def bohai_run(tmp_path_factory, cpu_module):
     """The case as shipped, 72 h (about 40 s here), with the tests' fixed solve (its own,
-    jfnk to 1e-3, takes three times as long: the two tests below run it)."""
+    jfnk to 1e-3: the command 38.5 s against 23.8 s; the two tests below run it)."""
     from taichi_ice.simulation import Simulation
     out = tmp_path_factory.mktemp("bohai")
     cfg = load_case(CASE, FIXED_SOLVE)
