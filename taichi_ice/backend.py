@@ -58,7 +58,6 @@ def _memoise_source_positions() -> None:
     get_pos_info._memoised = True
     get_pos_info.__wrapped__ = original
     ASTTransformerContext.get_pos_info = get_pos_info
-    _memoise_sources()
 
 
 def _memoise_sources() -> None:
@@ -120,6 +119,10 @@ def _cheap_class_check() -> None:
     kernel_impl._inside_class = inside_class
 
 
+# Taichi's compile-time bookkeeping, cheaper (pure Python: no ti.init needed); at import,
+# before the package's kernels are decorated
+_memoise_source_positions()
+_memoise_sources()
 _cheap_class_check()
 
 
@@ -169,7 +172,6 @@ def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -
         kwargs["log_level"] = ti.WARN
     if threads and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
-    _memoise_source_positions()
     with contextlib.redirect_stdout(io.StringIO()):   # ti.init prints its arch to stdout
         ti.init(**kwargs)
     got = ti.lang.impl.current_cfg().arch
