@@ -25,7 +25,7 @@ DIRNAME = "checkpoints"
 KEEP = 2
 # keys that --resume may change: they do not enter the state (time.duration extends a run)
 RESUME_KEYS = (("time", "duration"), ("output", "checkpoint_interval"), ("output", "pictures"),
-               ("solver", "check_interval"), ("solver", "cfl_max"),
+               ("output", "combine"), ("solver", "check_interval"), ("solver", "cfl_max"),
                ("solver", "stop_unconverged"))
 
 
@@ -63,10 +63,10 @@ def write(run_dir: Path, model, schedule: dict, series=None, attrs: dict | None 
     ``schedule``: the simulation's bookkeeping (next output times, initial mass, wall
     time so far), stored as JSON.  ``series``: a :class:`taichi_ice.series.PointSeries`
     whose samples are stored too."""
-    from .output import _replace
+    from .records import write_new
     path = path_for(run_dir, model.steps)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _replace(path, lambda nc: _fill(nc, model, schedule, series, attrs), fsync=True)
+    write_new(path, lambda nc: _fill(nc, model, schedule, series, attrs), fsync=True)
     for old in sorted(path.parent.glob("restart_*.nc"))[:-KEEP]:
         old.unlink()
     return path

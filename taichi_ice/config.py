@@ -121,6 +121,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "particle_interval": Key(float, 0.0, "s", lo=0.0, hi=1e10,
                                  doc="simulated time between particle-track records in "
                                      "tracks.nc, a CF trajectory file (0: no tracks)"),
+        "particle_stride": Key(int, 1, "1", lo=1, hi=1e9,
+                               doc="tracks.nc follows every k-th particle by ident (0, k, "
+                                   "2k, ...)"),
+        "fields": Key(str, "", doc="the variables of fields.nc, comma-separated (e.g. "
+                                   "thickness,concentration,u,v); empty: all"),
+        "combine": Key(bool, True, doc="at the end, combine the per-record files of "
+                                       "records/ into fields.nc and tracks.nc; false: keep "
+                                       "them (open with xr.open_mfdataset)"),
     },
     "ice": {
         "thickness": Key(float, 0.2, "m", lo=0.0, hi=100.0, doc="initial ice thickness h_i"),
@@ -576,6 +584,13 @@ def _divides(length: float, step: float) -> bool:
 
 def _check_consistency(src: str, cfg: dict) -> None:
     d, g, t, p = cfg["domain"], cfg["grid"], cfg["time"], cfg["particles"]
+    chosen = [w.strip() for w in cfg["output"]["fields"].split(",") if w.strip()]
+    if chosen:
+        from .output import FIELD_VARS
+        bad = [w for w in chosen if w not in FIELD_VARS]
+        if bad:
+            raise ConfigError(f"{src}: key 'output.fields': unknown variable {bad[0]!r}; "
+                              "allowed: comma-separated names of " + ", ".join(FIELD_VARS))
     for axis, length, step in (("x", "length_x", "dx"), ("y", "length_y", "dy")):
         if not _divides(d[length], g[step]):
             raise ConfigError(f"{src}: key 'grid.{step}' = {g[step]:g} does not divide "

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
+
+from .records import Layout, RecordStream
 
 REFERENCES = ("Wang R., Ji S., Yue Q.: Modified PIC method for numerical simulation of sea "
               "ice dynamics; Hibler W. D. (1979) J. Phys. Oceanogr. 9, 815-846; Shen H. T., "
@@ -171,12 +172,6 @@ def solver_record(model) -> dict:
     w = take_window(model.solver_stats)
     return {"solver_iterations": w["iterations_max"], "solver_residual": w["relative_max"],
             "solver_unconverged": w["unconverged"]}
-
-
-def field_names(model) -> tuple:
-    """The time-dependent variables of a model's fields: ice and/or ocean."""
-    names = ICE_FIELDS if model.ice_enabled else ()
-    return names + (tuple(OCEAN_VARS) if model.tide is not None else ())
 
 
 def dims_of(model) -> tuple:
@@ -368,99 +363,55 @@ def axis_attrs(model, name: str) -> dict:
     return a
 
 
-def _replace(path: Path, fill, base: Path | None = None, fsync: bool = False) -> None:
-    """Make ``path`` anew or leave it as it was: ``fill(nc)`` writes ``path.tmp`` -- a new
-    NetCDF4 file, or a copy of ``base`` opened for appending -- which is then renamed onto
-    ``path`` (atomic on POSIX: readers, and a run killed at any moment, see the old file or
-    the new one, never a half-written one); ``fsync``: on disk before the rename (restart
-    files, which must survive the machine too)."""
-    import netCDF4
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        if base is not None:
-            shutil.copyfile(base, tmp)
-        with netCDF4.Dataset(tmp, "w" if base is None else "a", format="NETCDF4") as nc:
-            fill(nc)
-        if fsync:
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+# compression of the time-dependent variables (zlib with byte shuffle, which every NetCDF4
+# reader has): level 1 writes 2.4x faster than level 4 for files 4 % larger (tools/bench.py
+# --output; README "Output format"); tiles of at most TILE x TILE cells per record
+COMPLEVEL = 1
+TILE = 512
 
 
-def _kept(path: Path, keep_until: float):
-    """(``path`` opened with netCDF4, the times of its leading records up to
-    ``keep_until`` -- to within round-off -- and its history)."""
-    import netCDF4
-    nc = netCDF4.Dataset(path)
-    nc.set_auto_mask(False)
-    t = np.asarray(nc["time"][:], float)
-    if t.ndim == 2:                                   # tracks.nc: time(trajectory, obs)
-        t = t[0] if len(t) else np.zeros(t.shape[1])
-    n = int(np.searchsorted(t, keep_until + 1e-12 * abs(keep_until), side="right"))
-    history = nc.getncattr("history") if "history" in nc.ncattrs() else ""
-    return nc, [float(v) for v in t[:n]], history
+def field_names(model, chosen: str = "") -> tuple:
+    """The time-dependent variables of a model's fields -- ice and/or ocean -- or those of
+    them named in ``chosen`` (``output.fields``: comma-separated; empty: all)."""
+    names = ICE_FIELDS if model.ice_enabled else ()
+    names += tuple(OCEAN_VARS) if model.tide is not None else ()
+    if not chosen.strip():
+        return names
+    from .config import ConfigError
+    want = [w.strip() for w in chosen.split(",") if w.strip()]
+    bad = [w for w in want if w not in names]
+    if bad or len(set(want)) != len(want):
+        raise ConfigError(f"key 'output.fields' = {chosen!r}: "
+                          + (f"{', '.join(bad)} is not written by this case" if bad
+                             else "a name is repeated")
+                          + "; allowed: distinct names, comma-separated, of " + ", ".join(names))
+    return tuple(n for n in names if n in want)          # the file's order
 
 
-class FieldSeries:
-    """Field snapshots on (time, y, x) -- (time, lat, lon) on a lonlat grid -- kept in
-    memory and, when ``path`` is given, in that NetCDF4 file, which every :meth:`append`
-    replaces by the previous file plus the new record (through ``path.tmp`` and a rename:
-    the file is always whole).
+class FieldLayout(Layout):
+    """``fields.nc`` and its record files: (time, y, x) variables -- (time, lat, lon) on a
+    lonlat grid -- chunked one record by tiles of :data:`TILE` cells, zlib-compressed, with
+    the grid's axes and static fields (:func:`static_fields`)."""
 
-    Parameters
-    ----------
-    model : the model whose grid is recorded.
-    path : ``fields.nc``, or None to keep the records in memory only.
-    attrs : global attributes (:func:`global_attrs`).
-    keep_until : when resuming a run (s): the records of an existing ``path`` at times up
-        to ``keep_until`` are read back first, so that appends continue the file without
-        repeating or losing an output time; later records are dropped.
-    """
-
-    def __init__(self, model, path: Path | None, attrs: dict,
-                 keep_until: float | None = None):
+    def __init__(self, model, names: tuple):
         self.model = model
         self.axes = axes(model)
         self.dims = dims_of(model)
-        self.names = field_names(model)
+        self.names = names
         self.scalars = solver_names(model)
         self.time_attrs = time_attrs(model)
-        self.attrs = dict(attrs)
         self.static = static_fields(model)
         self.geographic = model.cfg["domain"]["kind"] == "arctic"
-        self.times: list[float] = []
-        self.records: dict[str, list[np.ndarray]] = {k: [] for k in self.names + self.scalars}
-        self.path = Path(path) if path is not None else None
-        if self.path is None:
-            return
-        if keep_until is not None and self.path.is_file():
-            self._load(keep_until)
-        _replace(self.path, self._new_file)
+        self.shape = tuple(len(self.axes[d]) for d in self.dims)
 
-    def _load(self, keep_until: float) -> None:
-        nc, times, history = _kept(self.path, keep_until)
-        n = len(times)
-        with nc:
-            shape = tuple(len(self.axes[d]) for d in self.dims)
-            for k in self.names:
-                if k not in nc.variables or nc[k].shape[1:] != shape:
-                    raise ValueError(f"{self.path}: no variable {k} of shape {shape}; it is "
-                                     "not the output of this run")
-            self.times = times
-            self.records = {k: list(np.asarray(nc[k][:n])) for k in self.names}
-            for k in self.scalars:                # (absent from a run's older files)
-                self.records[k] = (list(np.asarray(nc[k][:n])) if k in nc.variables
-                                   else [0] * n)
-        self.attrs = continued_attrs(self.attrs, history)
+    def check(self, nc, path: Path) -> None:
+        for k in self.names:
+            if k not in nc.variables or nc[k].shape[1:] != self.shape:
+                raise ValueError(f"{path}: no variable {k} of shape {self.shape}; it is not "
+                                 "the output of this run")
 
-    def _var_attrs(self, entry: tuple) -> dict:
-        return var_attrs(self.model, entry)
-
-    def _new_file(self, nc) -> None:
-        nc.setncatts(self.attrs)
+    def create(self, nc, attrs: dict) -> None:
+        nc.setncatts(attrs)
         nc.createDimension("time", None)
         for name in self.dims:
             nc.createDimension(name, len(self.axes[name]))
@@ -472,103 +423,134 @@ class FieldSeries:
         t.setncatts(self.time_attrs)
         for name, (dims, vals, vattrs) in self.static.items():
             var = nc.createVariable(name, np.asarray(vals).dtype, dims, zlib=bool(dims),
-                                    complevel=1)
+                                    complevel=COMPLEVEL, shuffle=True)
             var.setncatts({**vattrs, "coordinates": "lat lon"}
                           if self.geographic and dims == ("y", "x") and name not in
                           ("lon", "lat") else vattrs)
             var[...] = vals
-        shape = tuple(len(self.axes[d]) for d in self.dims)
+        chunks = (1,) + tuple(min(n, TILE) for n in self.shape)
         for name in self.names:
             var = nc.createVariable(name, "f4" if name in SINGLE else "f8",
-                                    ("time",) + self.dims, zlib=True, complevel=1,
-                                    chunksizes=(1,) + shape)
-            a = self._var_attrs(FIELD_VARS[name])
+                                    ("time",) + self.dims, zlib=COMPLEVEL > 0,
+                                    complevel=COMPLEVEL, shuffle=True, chunksizes=chunks)
+            a = var_attrs(self.model, FIELD_VARS[name])
             if self.geographic:
                 a["coordinates"] = "lat lon"
             var.setncatts(a)
         for name in self.scalars:
             var = nc.createVariable(name, SOLVER_DTYPES[name], ("time",))
             var.setncatts(_attrs(SOLVER_VARS[name]))
-        self._add_records(nc)
 
-    def _add_records(self, nc) -> None:
-        """Write the records that ``nc`` lacks."""
-        for n in range(len(nc.dimensions["time"]), len(self.times)):
-            nc["time"][n] = self.times[n]
-            for k in self.names + self.scalars:
-                nc[k][n] = self.records[k][n]
+    def put(self, nc, k: int, rec: dict) -> None:
+        nc["time"][k] = rec["time"]
+        for name in self.names + self.scalars:
+            nc[name][k] = rec[name]
 
-    def append(self, time: float, snap: dict[str, np.ndarray]) -> None:
-        self.times.append(float(time))
-        for k in self.names:
-            self.records[k].append(snap[k])
-        for k in self.scalars:                    # solver diagnostics: 0 if not given
-            self.records[k].append(snap.get(k, 0))
-        if self.path is not None:
-            if self.path.is_file():
-                _replace(self.path, self._add_records, base=self.path)
-            else:
-                _replace(self.path, self._new_file)
-
-    def close(self) -> None:
-        """Nothing to do: the file is complete after every append (kept for callers)."""
-
-    def dataset(self) -> xr.Dataset:
-        dims = ("time",) + self.dims
-        data = {k: (dims, np.stack(self.records[k]), self._var_attrs(FIELD_VARS[k]))
-                for k in self.names}
-        data.update({k: (("time",), np.asarray(self.records[k], dtype=SOLVER_DTYPES[k]),
-                         _attrs(SOLVER_VARS[k])) for k in self.scalars})
-        data.update({k: v for k, v in self.static.items()
-                     if not (self.geographic and k in ("lon", "lat"))})
-        coords = {"time": ("time", np.array(self.times), dict(self.time_attrs))}
-        coords.update({d: (d, self.axes[d], axis_attrs(self.model, d)) for d in self.dims})
-        if self.geographic:
-            coords.update({k: v for k, v in self.static.items() if k in ("lon", "lat")})
-        return xr.Dataset(data, coords=coords, attrs=self.attrs)
+    def get(self, nc, k: int) -> dict:
+        rec = {"time": float(nc["time"][k])}
+        for name in self.names:
+            rec[name] = nc[name][k]
+        for name in self.scalars:                  # (absent from a run's older files)
+            rec[name] = nc[name][k] if name in nc.variables else 0
+        return rec
 
 
-class TrackSeries:
-    """Particle trajectories, ``tracks.nc``: a CF-1.8 discrete-sampling-geometry file of
-    ``featureType = "trajectory"`` in the multidimensional array representation (CF
-    appendix H.4.1) -- dimension ``trajectory`` (one per particle; the coordinate
-    ``trajectory`` is its ``ident``, ``cf_role = "trajectory_id"``) by ``obs`` (one per
-    :meth:`append`) -- with ``time``, ``x``, ``y`` (and ``lon``, ``lat`` on a geographic
-    grid), ``u``, ``v``, ``ice_thickness``, ``concentration`` per particle and record, and
-    ``mass`` per particle.  Every :meth:`append` replaces the file by the previous one plus
-    the new record (through ``path.tmp`` and a rename), so it is always whole; the records
-    are not kept in memory, except when ``path`` is None.
+class FieldSeries:
+    """Field snapshots on (time, y, x) -- (time, lat, lon) on a lonlat grid: with a run
+    directory ``out``, each :meth:`append` writes a record file and :meth:`finish` combines
+    them into ``fields.nc`` (:mod:`taichi_ice.records`); without one, the records are kept
+    in memory (:meth:`dataset`).
 
     Parameters
     ----------
-    model : the model whose particles are followed.
-    path : ``tracks.nc``, or None to keep the records in memory (:meth:`dataset`).
+    model : the model whose grid is recorded.
+    out : the run directory, or None to keep the records in memory only.
     attrs : global attributes (:func:`global_attrs`).
-    keep_until : when resuming a run (s): the records of an existing ``path`` at times up
-        to ``keep_until`` are kept, later ones dropped.
+    keep_until : when resuming a run (s): the records of the run directory at times up to
+        ``keep_until`` are kept, so that appends continue the series without repeating or
+        losing an output time; later records are removed.
+    names : the variables written (default: :func:`field_names`).
     """
 
-    def __init__(self, model, path: Path | None, attrs: dict,
-                 keep_until: float | None = None):
+    def __init__(self, model, out: Path | None, attrs: dict,
+                 keep_until: float | None = None, names: tuple | None = None):
         self.model = model
-        self.n = model.particles.n
+        self.layout = FieldLayout(model, names if names is not None else field_names(model))
+        self.names, self.scalars = self.layout.names, self.layout.scalars
+        self.attrs = dict(attrs)
+        self.memory: list[dict] | None = None
+        self.stream = None
+        if out is None:
+            self.memory = []
+        else:
+            self.stream = RecordStream(out, "fields", self.layout, attrs, keep_until)
+            self.attrs = self.stream.attrs
+
+    @property
+    def count(self) -> int:
+        return self.stream.count if self.stream is not None else len(self.memory)
+
+    def record(self, time: float, snap: dict[str, np.ndarray]) -> dict:
+        """The record of ``snap`` at ``time``: its variables of this file, the solver
+        diagnostics (0 if not given)."""
+        rec = {"time": float(time)}
+        rec.update({k: snap[k] for k in self.names})
+        rec.update({k: snap.get(k, 0) for k in self.scalars})
+        return rec
+
+    def append(self, time: float, snap: dict[str, np.ndarray]) -> None:
+        self.write(self.record(time, snap))
+
+    def write(self, rec: dict) -> None:
+        if self.stream is not None:
+            self.stream.append(rec)
+        else:
+            self.memory.append(rec)
+
+    def finish(self) -> Path | None:
+        """Combine the record files into ``fields.nc`` (its path; None in memory)."""
+        return self.stream.combine() if self.stream is not None else None
+
+    def dataset(self) -> xr.Dataset:
+        """The records in memory as the file would hold them, before CF decoding."""
+        dims = ("time",) + self.layout.dims
+        lay, recs = self.layout, self.memory or []
+        empty = {k: np.zeros((0,) + lay.shape, "f4" if k in SINGLE else "f8")
+                 for k in lay.names}
+        data = {k: (dims, np.stack([r[k] for r in recs]).astype(
+                    "f4" if k in SINGLE else "f8") if recs else empty[k],
+                    var_attrs(self.model, FIELD_VARS[k]) | (
+                        {"coordinates": "lat lon"} if lay.geographic else {}))
+                for k in lay.names}
+        data.update({k: (("time",), np.asarray([r[k] for r in recs], dtype=SOLVER_DTYPES[k]),
+                         _attrs(SOLVER_VARS[k])) for k in lay.scalars})
+        data.update({k: v for k, v in lay.static.items()
+                     if not (lay.geographic and k in ("lon", "lat"))})
+        coords = {"time": ("time", np.array([r["time"] for r in recs], float),
+                           dict(lay.time_attrs))}
+        coords.update({d: (d, lay.axes[d], axis_attrs(self.model, d)) for d in lay.dims})
+        if lay.geographic:
+            coords.update({k: v for k, v in lay.static.items() if k in ("lon", "lat")})
+        return xr.Dataset(data, coords=coords, attrs=self.attrs)
+
+
+class TrackLayout(Layout):
+    """``tracks.nc`` and its record files: CF-1.8 trajectories (appendix H.4.1), dimension
+    ``trajectory`` (the coordinate is the particle's ``ident``, ``cf_role =
+    "trajectory_id"``) by ``obs``, ``mass`` per trajectory."""
+
+    dim = "obs"
+
+    def __init__(self, model, idents: np.ndarray, mass: np.ndarray):
+        self.model = model
         self.kind = model.cfg["domain"]["kind"]
+        self.idents, self.mass = idents, mass
+        self.n = len(idents)
         self.time_attrs = time_attrs(model)
-        self.attrs = {**attrs, "featureType": "trajectory"}
         self.pos_attrs = position_attrs(model, "particle")
         self.names = TRACK_VARS + (("lon", "lat") if "lon" in self.pos_attrs else ())
-        self.mass = model.particles.to_numpy(("mass",))["mass"]
-        self.times: list[float] = []
-        self.path = Path(path) if path is not None else None
-        self.memory: dict[str, list[np.ndarray]] | None = None
-        if self.path is None:
-            self.memory = {k: [] for k in self.names}
-        elif keep_until is not None and self.path.is_file():
-            self._truncate(keep_until)
-        else:
-            _replace(self.path, self._new_file)
 
-    def _attrs_of(self, name: str) -> dict:
+    def attrs_of(self, name: str) -> dict:
         if name in self.pos_attrs:
             return dict(self.pos_attrs[name])
         a = var_attrs(self.model, PARTICLE_VARS[name])
@@ -576,89 +558,137 @@ class TrackSeries:
             a.pop("grid_mapping", None)
         return a
 
-    def _coordinates(self) -> str:
+    def coordinates(self) -> str:
         """The spatiotemporal coordinates of the data: lat, lon where there are degrees."""
         return "time lat lon" if "lon" in self.pos_attrs else "time y x"
 
-    def _new_file(self, nc) -> None:
-        nc.setncatts(self.attrs)
+    def check(self, nc, path: Path) -> None:
+        have = nc.dimensions["trajectory"].size
+        if have != self.n:
+            raise ValueError(f"{path}: {have} trajectories, the run writes {self.n}; it is not "
+                             "the output of this run")
+
+    def times(self, nc) -> np.ndarray:
+        t = np.asarray(nc["time"][:], float)               # (trajectory, obs)
+        return t[0] if len(t) else np.zeros(t.shape[1])
+
+    def create(self, nc, attrs: dict) -> None:
+        nc.setncatts({**attrs, "featureType": "trajectory"})
         nc.createDimension("trajectory", self.n)
         nc.createDimension("obs", None)
         ident = nc.createVariable("trajectory", "i4", ("trajectory",))
         ident.setncatts({**IDENT_ATTRS, "cf_role": "trajectory_id"})
-        ident[:] = np.arange(self.n, dtype=np.int32)
+        ident[:] = self.idents
+        chunks = (max(1, min(self.n, 1 << 20)), 1)
         t = nc.createVariable("time", "f8", ("trajectory", "obs"), zlib=True, complevel=1,
-                              chunksizes=(self.n, 1))
+                              shuffle=True, chunksizes=chunks)
         t.setncatts(self.time_attrs)
         mass = nc.createVariable("mass", "f8", ("trajectory",), zlib=True, complevel=1)
-        mass.setncatts(self._attrs_of("mass"))
+        mass.setncatts(self.attrs_of("mass"))
         mass[:] = self.mass
         for name in self.names:
             var = nc.createVariable(name, "f8" if name in ("x", "y", "lon", "lat") else "f4",
-                                    ("trajectory", "obs"), zlib=True, complevel=1,
-                                    chunksizes=(self.n, 1))
-            a = self._attrs_of(name)
-            if name not in self._coordinates().split():
-                a["coordinates"] = self._coordinates()
+                                    ("trajectory", "obs"), zlib=COMPLEVEL > 0,
+                                    complevel=COMPLEVEL, shuffle=True, chunksizes=chunks)
+            a = self.attrs_of(name)
+            if name not in self.coordinates().split():
+                a["coordinates"] = self.coordinates()
             var.setncatts(a)
         if self.kind == "arctic":
             crs = nc.createVariable("crs", "i4", ())
             crs.setncatts(crs_attrs())
 
-    def _truncate(self, keep_until: float) -> None:
-        old, self.times, history = _kept(self.path, keep_until)
-        n = len(self.times)
-        with old:
-            if old.dimensions["trajectory"].size != self.n:
-                raise ValueError(f"{self.path}: {old.dimensions['trajectory'].size} "
-                                 f"trajectories, the run has {self.n} particles; it is not "
-                                 "the output of this run")
-            self.attrs = continued_attrs(self.attrs, history)
+    def put(self, nc, k: int, rec: dict) -> None:
+        nc["time"][:, k] = rec["time"]
+        for name in self.names:
+            nc[name][:, k] = rec[name]
 
-            def fill(nc):
-                self._new_file(nc)
-                for k in range(n):                 # a record at a time: memory stays small
-                    nc["time"][:, k] = self.times[k]
-                    for name in self.names:
-                        nc[name][:, k] = old[name][:, k]
-            _replace(self.path, fill)
+    def get(self, nc, k: int) -> dict:
+        rec = {"time": float(nc["time"][0, k])}
+        for name in self.names:
+            rec[name] = nc[name][:, k]
+        return rec
+
+
+class TrackSeries:
+    """Particle trajectories, ``tracks.nc`` (:class:`TrackLayout`): every ``stride``-th
+    particle by ident (``output.particle_stride``), a record per :meth:`append` -- a record
+    file with a run directory (:mod:`taichi_ice.records`; :meth:`finish` combines them),
+    else in memory.
+
+    Parameters
+    ----------
+    model : the model whose particles are followed.
+    out : the run directory, or None to keep the records in memory (:meth:`dataset`).
+    attrs : global attributes (:func:`global_attrs`).
+    keep_until : when resuming a run (s): the records at times up to ``keep_until`` are
+        kept, later ones removed.
+    stride : follow particles 0, stride, 2 stride, ... (by ident).
+    """
+
+    def __init__(self, model, out: Path | None, attrs: dict,
+                 keep_until: float | None = None, stride: int = 1):
+        self.model = model
+        self.stride = int(stride)
+        n = model.particles.n
+        idents = np.arange(0, n, self.stride, dtype=np.int32)
+        mass = model.particles.to_numpy(("mass",))["mass"][::self.stride]
+        self.layout = TrackLayout(model, idents, mass)
+        self.n, self.names = self.layout.n, self.layout.names
+        self.attrs = {**attrs, "featureType": "trajectory"}
+        self.memory: list[dict] | None = None
+        self.stream = None
+        if out is None:
+            self.memory = []
+        else:
+            self.stream = RecordStream(out, "tracks", self.layout, attrs, keep_until)
+            self.attrs = {**self.stream.attrs, "featureType": "trajectory"}
+
+    @property
+    def count(self) -> int:
+        return self.stream.count if self.stream is not None else len(self.memory)
+
+    def record(self, time: float) -> dict:
+        """The followed particles now."""
+        state = particle_state(self.model, TRACK_VARS)
+        rec = {k: np.ascontiguousarray(state[k][::self.stride]) for k in self.names}
+        rec["time"] = float(time)
+        return rec
 
     def append(self, time: float) -> None:
-        rec = particle_state(self.model, TRACK_VARS)
-        self.times.append(float(time))
-        if self.memory is not None:
-            for k in self.names:
-                self.memory[k].append(rec[k])
-            return
+        self.write(self.record(time))
 
-        def add(nc):
-            k = len(nc.dimensions["obs"])
-            nc["time"][:, k] = float(time)
-            for name in self.names:
-                nc[name][:, k] = rec[name]
-        if self.path.is_file():
-            _replace(self.path, add, base=self.path)
+    def write(self, rec: dict) -> None:
+        if self.stream is not None:
+            self.stream.append(rec)
         else:
-            _replace(self.path, lambda nc: (self._new_file(nc), add(nc)))
+            self.memory.append(rec)
 
-    def close(self) -> None:
-        """Nothing to do: the file is complete after every append (kept for callers)."""
+    def finish(self) -> Path | None:
+        return self.stream.combine() if self.stream is not None else None
 
     def dataset(self) -> xr.Dataset:
-        """The trajectories as an :class:`xarray.Dataset` (read from ``path`` if any)."""
-        if self.memory is None:
-            return xr.load_dataset(self.path)
+        """The records in memory as the file would hold them, before CF decoding."""
+        lay, recs = self.layout, self.memory or []
         dims = ("trajectory", "obs")
-        pos = self._coordinates().split()[1:]            # as in the file
-        times = np.broadcast_to(np.array(self.times, float), (self.n, len(self.times)))
-        coords = {"trajectory": ("trajectory", np.arange(self.n, dtype=np.int32),
+        pos = lay.coordinates().split()[1:]            # as in the file
+
+        def stack(k):
+            dtype = "f8" if k in ("x", "y", "lon", "lat") else "f4"
+            if not recs:
+                return np.zeros((lay.n, 0), dtype)
+            return np.stack([r[k] for r in recs], axis=1).astype(dtype)
+        times = np.broadcast_to(np.array([r["time"] for r in recs], float),
+                                (lay.n, len(recs))).copy()
+        coords = {"trajectory": ("trajectory", lay.idents,
                                  {**IDENT_ATTRS, "cf_role": "trajectory_id"}),
-                  "time": (dims, times, dict(self.time_attrs))}
-        coords.update({k: (dims, np.stack(self.memory[k], axis=1), self._attrs_of(k))
-                       for k in pos})
-        data = {k: (dims, np.stack(self.memory[k], axis=1), self._attrs_of(k))
-                for k in self.names if k not in pos}
-        data["mass"] = (("trajectory",), self.mass, self._attrs_of("mass"))
+                  "time": (dims, times, dict(lay.time_attrs))}
+        coords.update({k: (dims, stack(k), lay.attrs_of(k)) for k in pos})
+        data = {k: (dims, stack(k), {**lay.attrs_of(k), "coordinates": lay.coordinates()})
+                for k in lay.names if k not in pos}
+        data["mass"] = (("trajectory",), lay.mass, lay.attrs_of("mass"))
+        if lay.kind == "arctic":
+            data["crs"] = ((), np.int32(0), crs_attrs())
         return xr.Dataset(data, coords=coords, attrs=self.attrs)
 
 

@@ -17,8 +17,9 @@ import taichi as ti
 from . import __version__, backend, checkpoint
 from .config import to_toml
 from .model import Model
-from .output import (FieldSeries, global_attrs, grid_snapshot, particles_dataset,
-                     solver_record, write_particles, write_summary)
+from .output import (FieldSeries, TrackSeries, field_names, global_attrs, grid_snapshot,
+                     particles_dataset, solver_record, write_particles, write_summary)
+from .result import RunResult, decoded, open_run
 
 
 class SimulationError(RuntimeError):
@@ -83,6 +84,7 @@ class Simulation:
         self.n_steps = max(1, math.ceil(cfg["time"]["duration"] / dt - 1e-9))
         self.interval = cfg["output"]["interval"]
         self.attrs = global_attrs(cfg)
+        self.field_names = field_names(self.model, cfg["output"]["fields"])
         self.last_checkpoint: Path | None = None
         self._unconverged_seen = 0              # unconverged solves already reported
         self._solver_warned = False
@@ -109,8 +111,9 @@ class Simulation:
                               f"checkpoint is at t = {t:g} s; allowed: a duration >= {t:g} s")
         return cls(cfg, run_dir, progress, restart=(path, head))
 
-    def run(self):
-        """Run to the end; returns the fields as an :class:`xarray.Dataset`."""
+    def run(self) -> RunResult:
+        """Run to the end; returns its output (:class:`taichi_ice.result.RunResult`): the
+        run directory's files, opened lazily, or the same datasets in memory."""
         m, out = self.model, self.out
         o = self.cfg["output"]
         schedule = {"next_out": self.interval, "next_series": 0.0,
@@ -138,15 +141,22 @@ class Simulation:
             (out / RUN_MARKER).write_text(f"taichi_ice {__version__}\n")
             for old in (out / checkpoint.DIRNAME).glob("restart_*.nc*"):
                 old.unlink()                    # an earlier run's restart files
+            for old in ("particles.nc", "summary.json", *(p.name for p in
+                                                          out.glob("series_*.nc"))):
+                (out / old).unlink(missing_ok=True)
             self._start_log()
         schedule["checkpoint_every"] = o["checkpoint_interval"]
-        fields = FieldSeries(m, out / "fields.nc" if out else None, self.attrs,
-                             keep_until=keep_until)
+        fields = FieldSeries(m, out, self.attrs, keep_until=keep_until,
+                             names=self.field_names)
         tracks = None
         if o["particle_interval"] > 0 and m.particles is not None:
-            from .output import TrackSeries
-            tracks = TrackSeries(m, out / "tracks.nc" if out else None, self.attrs,
-                                 keep_until=keep_until)
+            tracks = TrackSeries(m, out, self.attrs, keep_until=keep_until,
+                                 stride=o["particle_stride"])
+        elif out is not None and self.restart is None:
+            from .records import record_files
+            (out / "tracks.nc").unlink(missing_ok=True)       # an earlier run's
+            for _, old in record_files(out, "tracks"):
+                old.unlink()
         t0 = _time.perf_counter()
         bar = None
         if self.progress:
@@ -190,10 +200,11 @@ class Simulation:
                                     or self.last_checkpoint != checkpoint.path_for(out, m.steps)):
                 self._checkpoint(schedule, t0)        # the end: a finished run can be extended
             ti.sync()
+            if o["combine"]:
+                fields.finish()
+                if tracks is not None:
+                    tracks.finish()
         finally:
-            fields.close()
-            if tracks is not None:
-                tracks.close()
             if bar is not None:
                 bar.close()
         wall = schedule["wall_seconds"] + _time.perf_counter() - t0
@@ -228,9 +239,16 @@ class Simulation:
                 "free_drift_starts": st.get("free_drift_starts", 0)}
         if self.restart is not None:
             self.summary["resumed_from"] = self.restart[0].name
-        ds = fields.dataset()
+        pds = particles_dataset(m, self.attrs) if m.particles is not None else None
+        if out is None:
+            return RunResult(
+                fields=decoded(fields.dataset()),
+                particles=decoded(pds) if pds is not None else None,
+                tracks=decoded(tracks.dataset()) if tracks is not None else None,
+                series={k: decoded(v) for k, v in self.series.datasets(self.attrs).items()}
+                if self.series is not None else {},
+                summary=self.summary)
         if out is not None:
-            pds = particles_dataset(m, self.attrs) if m.particles is not None else None
             if pds is not None:
                 write_particles(out / "particles.nc", pds)
             if self.series is not None:
@@ -242,11 +260,13 @@ class Simulation:
                  f"particle-steps/s); mass {mass0:.9g} -> {self.summary['mass_final']:.9g} kg")
             if self.cfg["output"]["pictures"]:
                 from .render import PARTICLE_FIELDS, render_run
-                render_run(ds, self.cfg, out,
-                           particles=None if pds is None else
-                           {k: pds[k].values for k in PARTICLE_FIELDS})
+                from .result import open_fields
+                with open_fields(out, decode_times=False) as ds:
+                    render_run(ds, self.cfg, out,
+                               particles=None if pds is None else
+                               {k: pds[k].values for k in PARTICLE_FIELDS})
             del pds
-        return ds
+        return open_run(out)
 
     def _solver_check(self) -> None:
         """After a step: stop (solver.stop_unconverged) or note in run.log the first

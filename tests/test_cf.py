@@ -1,8 +1,8 @@
 """CF-1.8 output and its writers: the tide model's files pass the CF checker (cfchecker,
 with UDUNITS-2; the basin, lonlat and Arctic files are checked by test_restart, test_bohai
 and test_arctic on the runs they make, with tests/cfcheck.py); fields.nc and tracks.nc
-are rewritten atomically (whole after every record, even under SIGKILL) and continue an
-earlier file from a given time (keep_until)."""
+are written a whole file per record (each readable at once, even under SIGKILL), combined
+at the end, and continue an earlier run from a given time (keep_until)."""
 import os
 import signal
 import subprocess
@@ -70,68 +70,117 @@ def snap(model, t):
     return {k: np.full((ny, nx), t + i) for i, k in enumerate(ICE_FIELDS)}
 
 
-def test_field_series_rewrites_atomically_and_continues_from_keep_until(tmp_path):
+def _fields(d, **kw):
+    from taichi_ice.result import open_fields
+    with open_fields(d, decode_times=False, **kw) as ds:
+        return ds.load()
+
+
+def test_field_series_writes_a_file_per_record_and_continues_from_keep_until(tmp_path):
     from taichi_ice.output import FieldSeries
+    from taichi_ice.records import record_files
     m = fake_model()
-    path = tmp_path / "fields.nc"
-    fs = FieldSeries(m, path, {"title": "t", "history": "first run"})
-    with xr.open_dataset(path) as ds:                  # whole from the start: no records
-        assert ds.sizes["time"] == 0
+    fs = FieldSeries(m, tmp_path, {"title": "t", "history": "first run"})
+    stamps = []
     for k in range(5):
         fs.append(10.0 * k, snap(m, 10.0 * k))
-        with xr.open_dataset(path) as ds:              # whole after every record
-            np.testing.assert_array_equal(ds["time"], 10.0 * np.arange(k + 1))
-            assert float(ds["mass"][-1, 0, 0]) == 10.0 * k + 5
-        assert not list(tmp_path.glob("*.tmp"))
-    fs.close()
-    # a write that fails half-way leaves the previous file and no temporary
-    from taichi_ice.output import _replace
+        ds = _fields(tmp_path)                          # every record readable at once
+        np.testing.assert_array_equal(ds["time"], 10.0 * np.arange(k + 1))
+        assert float(ds["mass"][-1, 0, 0]) == 10.0 * k + 5
+        assert not list(tmp_path.rglob("*.tmp"))
+        files = record_files(tmp_path, "fields")
+        # a record does not touch the earlier ones: its cost does not grow with their number
+        stamps.append(files[-1][1].stat().st_mtime_ns)
+        assert [p.stat().st_mtime_ns for _, p in files] == stamps
+    # a write that fails half-way (a full disk) leaves no record file and no temporary
+    put = fs.layout.put
 
-    def half_written(nc):
-        nc["time"][5] = 50.0
-        raise OSError("disk full")
+    def half_written(nc, k, rec):
+        nc["time"][k] = rec["time"]
+        raise OSError(28, "No space left on device")
+    fs.layout.put = half_written
     with pytest.raises(OSError):
-        _replace(path, half_written, base=path)
-    with xr.open_dataset(path) as ds:
-        assert ds.sizes["time"] == 5
-    assert not list(tmp_path.glob("*.tmp"))
+        fs.append(50.0, snap(m, 50.0))
+    fs.layout.put = put
+    assert len(record_files(tmp_path, "fields")) == 5 and fs.count == 5
+    assert not list(tmp_path.rglob("*.tmp"))
     # resume at t = 20 (+ round-off): records 0, 10, 20 kept, 30 and 40 written anew
-    fs2 = FieldSeries(m, path, {"title": "t", "history": "resumed"},
+    fs2 = FieldSeries(m, tmp_path, {"title": "t", "history": "resumed"},
                       keep_until=20.0 * (1 + 1e-14))
-    assert fs2.times == [0.0, 10.0, 20.0]
-    with xr.open_dataset(path) as ds:
-        assert ds.sizes["time"] == 3
+    assert fs2.count == 3 and len(record_files(tmp_path, "fields")) == 3
     for t in (30.0, 40.0):
         fs2.append(t, snap(m, t + 100.0))
+    path = fs2.finish()                                 # the end: one fields.nc
+    assert path == tmp_path / "fields.nc" and not record_files(tmp_path, "fields")
+    assert not (tmp_path / "records").exists()
     with xr.open_dataset(path) as ds:
         np.testing.assert_array_equal(ds["time"], [0.0, 10.0, 20.0, 30.0, 40.0])
         np.testing.assert_array_equal(ds["mass"][:, 0, 0], [5, 15, 25, 135, 145])
         assert ds.attrs["history"] == "first run\nresumed"
-    assert list(fs2.dataset()["time"].values) == [0.0, 10.0, 20.0, 30.0, 40.0]
-    # keep_until before the first record: nothing kept
-    assert FieldSeries(m, path, {}, keep_until=-1.0).times == []
+        assert ds["mass"].encoding["zlib"] and ds["mass"].encoding["chunksizes"] == (1, 8, 12)
+    # extended after the end: the combined file, then new record files, then combined again
+    fs3 = FieldSeries(m, tmp_path, {"title": "t", "history": "extended"}, keep_until=40.0)
+    fs3.append(50.0, snap(m, 50.0))
+    np.testing.assert_array_equal(_fields(tmp_path)["time"], 10.0 * np.arange(6))
+    # killed after combining, before the record files were removed: they are not repeated
+    import shutil
+    rec = record_files(tmp_path, "fields")[0][1]
+    keep = tmp_path / "copy.nc"
+    shutil.copy(rec, keep)
+    fs3.finish()
+    (tmp_path / "records").mkdir()
+    shutil.copy(keep, rec)
+    fs4 = FieldSeries(m, tmp_path, {"title": "t"}, keep_until=50.0)
+    assert fs4.count == 6 and not record_files(tmp_path, "fields")
+    # resumed from before the combined file's end: it is cut back
+    fs5 = FieldSeries(m, tmp_path, {"title": "t"}, keep_until=25.0)
+    assert fs5.count == 3
+    with xr.open_dataset(path) as ds:
+        np.testing.assert_array_equal(ds["time"], [0.0, 10.0, 20.0])
+        assert ds.attrs["history"] == "first run\nresumed\nextended"
+    # a new run removes the earlier one's series
+    assert FieldSeries(m, tmp_path, {}).count == 0 and not path.exists()
 
 
-def test_track_series_rewrites_atomically_and_continues_from_keep_until(tmp_path, cf):
+def test_field_series_writes_the_chosen_variables(tmp_path):
+    from taichi_ice.config import ConfigError
+    from taichi_ice.output import FieldSeries, field_names
+    m = fake_model()
+    names = field_names(m, " u, thickness ")
+    assert names == ("thickness", "u")                 # the file's order
+    fs = FieldSeries(m, tmp_path, {}, names=names)
+    fs.append(0.0, snap(m, 0.0))
+    fs.finish()
+    with xr.open_dataset(tmp_path / "fields.nc") as ds:
+        assert {k for k in ds.data_vars if "time" in ds[k].dims} == {"thickness", "u"}
+    for bad in ("u,ssh", "u,u"):                          # no ocean in this case; repeated
+        with pytest.raises(ConfigError, match="output.fields"):
+            field_names(m, bad)
+    with pytest.raises(ConfigError, match="output.fields.*unknown variable 'velocity'"):
+        load_case(CASES / "ridging.toml", ["output.fields=thickness,velocity"])
+
+
+def test_track_series_writes_a_file_per_record_and_continues_from_keep_until(tmp_path, cf):
     from taichi_ice.output import TrackSeries
     m = fake_model(n=30)
-    path = tmp_path / "tracks.nc"
     attrs = {"Conventions": "CF-1.8", "title": "t", "history": "first run"}
-    ts = TrackSeries(m, path, attrs)
+    ts = TrackSeries(m, tmp_path, attrs)
     for k in range(5):
         m.state["t"] = 10.0 * k
         ts.append(10.0 * k)
-        with xr.open_dataset(path) as ds:
-            assert ds.sizes["obs"] == k + 1 and ds.sizes["trajectory"] == 30
-        assert not list(tmp_path.glob("*.tmp"))
-    ts.close()
-    msgs = cf(path)
-    assert not (msgs["FATAL"] or msgs["ERROR"] or msgs["WARN"]), msgs
-    ts2 = TrackSeries(m, path, {**attrs, "history": "resumed"}, keep_until=20.0)
-    assert ts2.times == [0.0, 10.0, 20.0]
+        assert not list(tmp_path.rglob("*.tmp"))
+    from taichi_ice.result import _open_series, stream_paths
+    with _open_series(stream_paths(tmp_path, "tracks"), "obs") as ds:
+        assert ds.sizes["obs"] == 5 and ds.sizes["trajectory"] == 30
+        assert ds["mass"].dims == ("trajectory",)
+    ts2 = TrackSeries(m, tmp_path, {**attrs, "history": "resumed"}, keep_until=20.0)
+    assert ts2.count == 3
     for t in (30.0, 40.0):
         m.state["t"] = t + 100.0
         ts2.append(t)
+    path = ts2.finish()
+    msgs = cf(path)
+    assert not (msgs["FATAL"] or msgs["ERROR"] or msgs["WARN"]), msgs
     with xr.open_dataset(path) as ds:
         np.testing.assert_array_equal(ds["time"].isel(trajectory=7),
                                       [0.0, 10.0, 20.0, 30.0, 40.0])
@@ -139,6 +188,13 @@ def test_track_series_rewrites_atomically_and_continues_from_keep_until(tmp_path
                                    [0.0, 0.01, 0.02, 0.13, 0.14], rtol=1e-6)
         np.testing.assert_array_equal(ds["x"].isel(obs=4), m.state["x"])
         assert ds.attrs["history"] == "first run\nresumed"
+    # every 7th particle by ident
+    sub = TrackSeries(m, tmp_path / "sub", attrs, stride=7)
+    sub.append(0.0)
+    sub.finish()
+    with xr.open_dataset(tmp_path / "sub" / "tracks.nc") as ds:
+        np.testing.assert_array_equal(ds["trajectory"], [0, 7, 14, 21, 28])
+        np.testing.assert_array_equal(ds["x"].isel(obs=0), m.state["x"][::7])
     # in memory only (no run directory)
     mem = TrackSeries(m, None, attrs)
     mem.append(0.0)
@@ -153,8 +209,8 @@ sys.path.insert(0, {tests!r})
 from test_cf import fake_model, snap
 from taichi_ice.output import FieldSeries, TrackSeries
 m = fake_model(nx=200, ny=150, n=10000)
-fs = FieldSeries(m, {fields!r}, {{"title": "t"}})
-ts = TrackSeries(m, {tracks!r}, {{"title": "t"}})
+fs = FieldSeries(m, {out!r}, {{"title": "t"}})
+ts = TrackSeries(m, {out!r}, {{"title": "t"}})
 print("ready", flush=True)
 for k in range(100000):
     fs.append(float(k), snap(m, float(k)))
@@ -163,10 +219,11 @@ for k in range(100000):
 
 
 def test_sigkill_at_any_moment_leaves_whole_files(tmp_path):
-    """A writer killed with SIGKILL in the middle of its appends, three times: fields.nc and
-    tracks.nc always open, with consecutive records."""
-    fields, tracks = tmp_path / "fields.nc", tmp_path / "tracks.nc"
-    code = CHILD.format(tests=str(ROOT / "tests"), fields=str(fields), tracks=str(tracks))
+    """A writer killed with SIGKILL in the middle of its appends, three times: every record
+    file opens, the records are consecutive, and a resumed writer combines them."""
+    from taichi_ice.output import FieldSeries, TrackSeries
+    from taichi_ice.result import open_run
+    code = CHILD.format(tests=str(ROOT / "tests"), out=str(tmp_path))
     env = dict(os.environ,
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     rng = np.random.default_rng(1)
@@ -179,15 +236,22 @@ def test_sigkill_at_any_moment_leaves_whole_files(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         assert ready, proc.stderr.read()
-        counts = []
-        for path, dim in ((fields, "time"), (tracks, "obs")):
-            with xr.open_dataset(path, decode_times=False) as ds:
-                t = ds["time"].values if dim == "time" else ds["time"].values[0]
-                np.testing.assert_array_equal(t, np.arange(len(t)))
-                counts.append(len(t))
-        assert counts[0] >= 1, counts               # it was killed while writing
-
-
+        res = open_run(tmp_path, decode_times=False)
+        t = res.fields["time"].values
+        np.testing.assert_array_equal(t, np.arange(len(t)))
+        assert len(t) >= 1                         # it was killed while writing
+        tt = res.tracks["time"].values[0]
+        np.testing.assert_array_equal(tt, np.arange(len(tt)))
+        res.close()
+    m = fake_model(nx=200, ny=150, n=10000)
+    n = min(len(t), len(tt))
+    fs = FieldSeries(m, tmp_path, {}, keep_until=n - 1.0)
+    ts = TrackSeries(m, tmp_path, {}, keep_until=n - 1.0)
+    assert fs.count == ts.count == n and not list(tmp_path.rglob("*.tmp"))
+    fs.finish(), ts.finish()
+    with xr.open_dataset(tmp_path / "fields.nc", decode_times=False) as ds:
+        np.testing.assert_array_equal(ds["time"], np.arange(n))
+        assert float(ds["mass"][-1, 3, 4]) == n - 1 + 5
 
 
 def test_the_checkers_find_what_is_wrong(tmp_path, cf):

@@ -1,0 +1,218 @@
+"""The on-disk layout of a run's time series: one whole file per record, combined at the end.
+
+A stream (``fields`` or ``tracks``) of a run directory is
+
+* ``<stem>.nc``: the records combined so far -- absent while a new run is going, the whole
+  series once it has finished (and the first part of an extended run's);
+* ``records/<stem>_<index>.nc``: one complete CF file per record written since, with the
+  record dimension of length 1 (``index`` is the record's place in the whole series, eight
+  digits, so the names sort in time order).
+
+A record file is written through a temporary name and renamed, so it is whole or absent:
+a run killed at any moment -- SIGKILL included -- leaves every record completed before the
+kill, and no broken file.  Writing record 1000 costs what writing record 10 costs, and
+nothing is held in memory.  At the end of a run :meth:`RecordStream.combine` streams the
+base and the record files, a record at a time, into a new ``<stem>.nc`` (temporary name,
+rename), then removes the record files; a kill in between leaves record files that the new
+base already holds, which :meth:`RecordStream.__init__` recognises by their index.
+
+While a run is going (or after a kill), ``xr.open_mfdataset("RUN/records/fields_*.nc",
+data_vars="minimal")`` opens its fields; :func:`taichi_ice.open_run` opens base and
+records together.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+DIRNAME = "records"
+_INDEX = re.compile(r"_(\d{8})\.nc$")
+
+
+def record_path(out: Path, stem: str, index: int) -> Path:
+    return Path(out) / DIRNAME / f"{stem}_{index:08d}.nc"
+
+
+def record_files(out: Path, stem: str) -> list[tuple[int, Path]]:
+    """(index, path) of the record files of ``stem``, in index order."""
+    folder = Path(out) / DIRNAME
+    if not folder.is_dir():
+        return []
+    found = []
+    for p in folder.glob(f"{stem}_*.nc"):
+        m = _INDEX.search(p.name)
+        if m and p.name == f"{stem}_{m.group(1)}.nc":
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def _open(path: Path, mode: str = "r"):
+    import netCDF4
+    nc = netCDF4.Dataset(path, mode)
+    nc.set_auto_mask(False)
+    return nc
+
+
+def write_new(path: Path, fill, fsync: bool = False) -> None:
+    """Make ``path`` anew, or leave it as it was: ``fill(nc)`` writes a new NetCDF4 file
+    ``path.tmp``, which is then renamed onto ``path`` (atomic on POSIX: readers, and a run
+    killed at any moment, see the old file or the new one); ``fsync``: on disk before the
+    rename (restart files, which must survive the machine too)."""
+    import netCDF4
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with netCDF4.Dataset(tmp, "w", format="NETCDF4") as nc:
+            fill(nc)
+        if fsync:
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+class Layout:
+    """What a stream's files hold: subclasses give the structure of a new file
+    (:meth:`create`), and put and get one record (:meth:`put`, :meth:`get`); the record
+    dimension is :attr:`dim`."""
+
+    dim = "time"
+
+    def create(self, nc, attrs: dict) -> None:
+        raise NotImplementedError
+
+    def put(self, nc, k: int, rec: dict) -> None:
+        raise NotImplementedError
+
+    def get(self, nc, k: int) -> dict:
+        raise NotImplementedError
+
+    def times(self, nc) -> np.ndarray:
+        return np.asarray(nc["time"][:], float)
+
+    def check(self, nc, path: Path) -> None:
+        """Raise ValueError if the file at ``path`` is not of this layout's run."""
+
+
+class RecordStream:
+    """One time series of a run directory (module docstring): :meth:`append` writes a
+    record file, :meth:`combine` makes ``<stem>.nc`` of everything.
+
+    Parameters
+    ----------
+    out : the run directory.
+    stem : ``fields`` or ``tracks``.
+    layout : a :class:`Layout`.
+    attrs : global attributes of the files written.
+    keep_until : when resuming (s): the records at times up to ``keep_until`` (to within
+        round-off) are kept, later ones removed; None for a new run, which removes an earlier
+        run's files.
+    """
+
+    def __init__(self, out: Path, stem: str, layout: Layout, attrs: dict,
+                 keep_until: float | None = None):
+        self.out, self.stem, self.layout = Path(out), stem, layout
+        self.base = self.out / f"{stem}.nc"
+        self.attrs = dict(attrs)
+        for stale in [self.base.with_name(self.base.name + ".tmp"),
+                      *(self.out / DIRNAME).glob(f"{stem}_*.nc.tmp")]:
+            stale.unlink(missing_ok=True)       # left by a run killed while writing
+        self.count = 0
+        if keep_until is None:
+            self.base.unlink(missing_ok=True)   # an earlier run's
+            for _, p in record_files(self.out, stem):
+                p.unlink()
+            return
+        self._reconcile(keep_until)
+
+    def _reconcile(self, keep_until: float) -> None:
+        from .output import continued_attrs
+        limit = keep_until + 1e-12 * abs(keep_until)
+        n_base = 0
+        if self.base.is_file():
+            with _open(self.base) as nc:
+                self.layout.check(nc, self.base)
+                t = self.layout.times(nc)
+                history = nc.getncattr("history") if "history" in nc.ncattrs() else ""
+            self.attrs = continued_attrs(self.attrs, history)
+            n_base = len(t)
+            keep = int(np.searchsorted(t, limit, side="right"))
+            if keep < n_base:                   # resumed before the base's end
+                self._rewrite([(self.base, range(keep))])
+                n_base = keep
+        self.count = n_base
+        first = not self.base.is_file()
+        for index, path in record_files(self.out, self.stem):
+            if index < n_base:                  # combined already (a kill after the rename)
+                path.unlink()
+                continue
+            ok = index == self.count
+            if ok:
+                try:
+                    with _open(path) as nc:
+                        self.layout.check(nc, path)
+                        ok = float(self.layout.times(nc)[0]) <= limit
+                        if ok and first:            # the run's history starts here
+                            first = False
+                            self.attrs = continued_attrs(self.attrs, nc.getncattr(
+                                "history") if "history" in nc.ncattrs() else "")
+                except (OSError, IndexError, ValueError):
+                    ok = False
+            if ok:
+                self.count += 1
+            else:                               # after the checkpoint: written again
+                path.unlink()
+
+    def append(self, rec: dict) -> None:
+        """Write record ``rec`` (``time`` and the layout's variables) as the next file."""
+        path = record_path(self.out, self.stem, self.count)
+        path.parent.mkdir(parents=True, exist_ok=True)
+
+        def fill(nc):
+            self.layout.create(nc, self.attrs)
+            self.layout.put(nc, 0, rec)
+        write_new(path, fill)
+        self.count += 1
+
+    def sources(self) -> list[tuple[Path, range]]:
+        """(file, record indices in it) of the whole series, in order."""
+        out = []
+        n_base = 0
+        if self.base.is_file():
+            with _open(self.base) as nc:
+                n_base = len(nc.dimensions[self.layout.dim])
+            out.append((self.base, range(n_base)))
+        out += [(p, range(1)) for i, p in record_files(self.out, self.stem) if i >= n_base]
+        return out
+
+    def paths(self) -> list[Path]:
+        return [p for p, _ in self.sources()]
+
+    def combine(self) -> Path:
+        """Make ``<stem>.nc`` of the base and the record files (streamed a record at a
+        time), then remove the record files; returns the base's path."""
+        files = record_files(self.out, self.stem)
+        if not files and self.base.is_file():
+            return self.base
+        self._rewrite(self.sources())
+        for _, p in files:
+            p.unlink()
+        with contextlib.suppress(OSError):      # empty now, unless the other stream's
+            (self.out / DIRNAME).rmdir()
+        return self.base
+
+    def _rewrite(self, sources) -> None:
+        def fill(nc):
+            self.layout.create(nc, self.attrs)
+            n = 0
+            for path, indices in sources:
+                with _open(path) as src:
+                    for k in indices:
+                        self.layout.put(nc, n, self.layout.get(src, k))
+                        n += 1
+        write_new(self.base, fill)

@@ -1,0 +1,123 @@
+"""What a run gives back: its fields, final particles, tracks and point series.
+
+:func:`taichi_ice.run` and :func:`taichi_ice.resume` return a :class:`RunResult`; so does
+:func:`open_run` for a run directory in any state -- finished, going, or killed.  Every
+dataset is decoded exactly as ``xr.open_dataset`` decodes the run's files (times to dates
+when the case has a calendar): from a run directory they are those files, opened lazily;
+without one (``out=None``) they are the same variables, in memory, decoded by
+``xr.decode_cf``, the decoding step of ``xr.open_dataset``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import xarray as xr
+
+from .records import record_files
+
+
+@dataclass
+class RunResult:
+    """The output of a run.
+
+    Attributes
+    ----------
+    fields : the cell-centre fields on (time, y, x) -- ``fields.nc``.
+    particles : the particles at the end -- ``particles.nc`` (None without particles).
+    tracks : the particle trajectories -- ``tracks.nc`` (None without
+        ``output.particle_interval``).
+    series : point time series by point name -- ``series_<name>.nc``.
+    summary : ``summary.json``: steps, wall time, mass, solver statistics (empty for a run
+        that has not finished).
+    run_dir : the run directory, or None for a run kept in memory.
+    """
+
+    fields: xr.Dataset
+    particles: xr.Dataset | None = None
+    tracks: xr.Dataset | None = None
+    series: dict = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)
+    run_dir: Path | None = None
+
+    def to_datatree(self) -> xr.DataTree:
+        """The same as one :class:`xarray.DataTree`: ``/fields``, ``/particles``,
+        ``/tracks`` and ``/series/<name>``."""
+        tree = {"/fields": self.fields}
+        if self.particles is not None:
+            tree["/particles"] = self.particles
+        if self.tracks is not None:
+            tree["/tracks"] = self.tracks
+        for name, ds in self.series.items():
+            tree[f"/series/{name}"] = ds
+        return xr.DataTree.from_dict(tree)
+
+    def close(self) -> None:
+        """Close the files behind the datasets (a run directory's)."""
+        for ds in [self.fields, self.particles, self.tracks, *self.series.values()]:
+            if ds is not None:
+                ds.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def decoded(ds: xr.Dataset) -> xr.Dataset:
+    """An in-memory dataset of the variables and attributes a file would hold, decoded as
+    ``xr.open_dataset`` decodes that file."""
+    return xr.decode_cf(ds)
+
+
+def _open_series(paths: list[Path], dim: str, **kw) -> xr.Dataset:
+    if len(paths) == 1:
+        return xr.open_dataset(paths[0], **kw)
+    return xr.open_mfdataset(paths, combine="nested", concat_dim=dim, data_vars="minimal",
+                             coords="minimal", compat="override", join="override", **kw)
+
+
+def stream_paths(run_dir: Path, stem: str) -> list[Path]:
+    """The files of the time series ``stem`` of a run directory, in order: the combined
+    ``<stem>.nc`` (if any) and the record files after it."""
+    base = Path(run_dir) / f"{stem}.nc"
+    paths, n_base = [], 0
+    if base.is_file():
+        import netCDF4
+        with netCDF4.Dataset(base) as nc:
+            dim = "obs" if stem == "tracks" else "time"
+            n_base = len(nc.dimensions[dim]) if dim in nc.dimensions else 0
+        paths.append(base)
+    paths += [p for i, p in record_files(run_dir, stem) if i >= n_base]
+    return paths
+
+
+def open_fields(run_dir: Path, **kw) -> xr.Dataset:
+    """The fields of a run directory -- ``fields.nc`` and the record files after it --
+    as one dataset (``kw``: for ``xr.open_dataset``, e.g. ``decode_times=False``)."""
+    paths = stream_paths(run_dir, "fields")
+    if not paths:
+        raise FileNotFoundError(f"{Path(run_dir) / 'fields.nc'}: not found, and no record "
+                                f"files in {Path(run_dir) / 'records'}")
+    return _open_series(paths, "time", **kw)
+
+
+def open_run(run_dir, decode_times: bool = True) -> RunResult:
+    """The output of a run directory as a :class:`RunResult`, opened lazily: while the
+    run goes, or after it was killed, the records written so far."""
+    run_dir = Path(run_dir)
+    kw = {"decode_times": decode_times}
+    tracks = stream_paths(run_dir, "tracks")
+    particles = run_dir / "particles.nc"
+    summary = run_dir / "summary.json"
+    series = {p.name[len("series_"):-len(".nc")]: xr.open_dataset(p, **kw)
+              for p in sorted(run_dir.glob("series_*.nc"))}
+    return RunResult(
+        fields=open_fields(run_dir, **kw),
+        particles=xr.open_dataset(particles, **kw) if particles.is_file() else None,
+        tracks=_open_series(tracks, "obs", **kw) if tracks else None,
+        series=series,
+        summary=json.loads(summary.read_text()) if summary.is_file() else {},
+        run_dir=run_dir)
