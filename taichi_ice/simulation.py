@@ -201,9 +201,11 @@ class Simulation:
                 self._checkpoint(schedule, t0)        # the end: a finished run can be extended
             ti.sync()
             if o["combine"]:
-                fields.finish()
-                if tracks is not None:
-                    tracks.finish()
+                self._combine(fields, tracks)
+        except SimulationError:
+            if o["combine"]:                # a stop on a bad state: the records up to it
+                self._combine(fields, tracks)
+            raise
         finally:
             if bar is not None:
                 bar.close()
@@ -267,6 +269,13 @@ class Simulation:
                                {k: pds[k].values for k in PARTICLE_FIELDS})
             del pds
         return open_run(out)
+
+    @staticmethod
+    def _combine(fields, tracks) -> None:
+        """fields.nc and tracks.nc of the record files (no-ops in memory)."""
+        fields.finish()
+        if tracks is not None:
+            tracks.finish()
 
     def _solver_check(self) -> None:
         """After a step: stop (solver.stop_unconverged) or note in run.log the first

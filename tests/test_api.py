@@ -1,4 +1,5 @@
-"""The Python API: taichi_ice.run returns the fields as an xarray.Dataset."""
+"""The Python API: taichi_ice.run returns a RunResult whose datasets are those of the run's
+files, decoded the same way."""
 import numpy as np
 
 import taichi_ice
@@ -9,7 +10,7 @@ def test_run_api_in_memory(cpu_arch):
             "grid": {"dx": 400.0, "dy": 400.0},
             "time": {"dt": 9.0, "duration": 180.0}, "output": {"interval": 90.0},
             "wind": {"speed": 10.0, "direction": 270.0}}
-    ds = taichi_ice.run(case, overrides={"ice.thickness": 0.3}, arch="cpu")
+    ds = taichi_ice.run(case, overrides={"ice.thickness": 0.3}, arch="cpu").fields
     assert list(ds["time"].values) == [0.0, 90.0, 180.0]
     assert ds["thickness"].shape == (3, 5, 10)
     assert ds["thickness"].attrs["units"] == "m"

@@ -57,7 +57,7 @@ def bohai_run(tmp_path_factory, cpu_module):
     out = tmp_path_factory.mktemp("bohai")
     cfg = load_case(CASE, FIXED_SOLVE)
     sim = Simulation(cfg, out)
-    ds = sim.run()
+    ds = sim.run().fields
     return out, ds, sim
 
 
@@ -297,7 +297,7 @@ def test_lonlat_ice_and_tide_on_every_backend(arch, tmp_path):
                      "tide": {"enabled": True, "open_boundary": "south", "ramp": 0.0},
                      "output": {"pictures": False, "series": "JZ20-2@121.35,40.5"}})
     sim = Simulation(cfg, None)
-    ds = sim.run()
+    ds = sim.run().fields
     h = ds["thickness"].values[-1]
     assert np.isfinite(h).all() and np.isfinite(ds["ssh"].values).all()
     s = sim.summary

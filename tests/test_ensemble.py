@@ -258,7 +258,7 @@ def test_four_members_on_two_workers_match_runs_alone(tmp_path, own_taichi):
         over["wind.perturbation"] = str(out / "perturbations" / over["wind.perturbation"])
         alone = _alone(case, over, tmp_path / f"alone{m.index}")
         for v in ("thickness", "concentration", "u", "v", "ice_thickness"):
-            assert np.array_equal(ds[v].sel(member=m.index).values, alone[v].values), v
+            assert np.array_equal(ds[v].sel(member=m.index).values, alone.fields[v].values), v
         with xr.open_dataset(tmp_path / f"alone{m.index}" / "series_P.nc") as s:
             assert np.array_equal(ds["series_thickness"].sel(member=m.index, station="P")
                                   .values, s["thickness"].values)

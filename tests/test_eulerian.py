@@ -159,7 +159,7 @@ def test_eulerian_run_restarts_exactly_and_samples_series(cpu_arch, tmp_path):
     taichi_ice.run(half, out=tmp_path / "half")
     again = taichi_ice.resume(tmp_path / "half", ["time.duration=36000.0"])
     for var in ("thickness", "concentration", "u", "v"):
-        np.testing.assert_array_equal(again[var].values, whole[var].values)
+        np.testing.assert_array_equal(again.fields[var].values, whole.fields[var].values)
     import xarray as xr
     with xr.open_dataset(tmp_path / "whole" / "series_P.nc") as s:
         assert np.all(np.isfinite(s["thickness"].values))

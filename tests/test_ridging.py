@@ -45,7 +45,7 @@ def test_ridging_case_matches_eq21(cpu_arch, tmp_path):
     shipped (validation/report.md)."""
     cfg = load_case(CASES / "ridging.toml", ["output.pictures=false", "time.dt=36"])
     sim = Simulation(cfg, tmp_path / "run")
-    ds = sim.run()
+    ds = sim.run().fields
     met = _check_ridge(ds, cfg)
     assert met["relative_l2"] < 0.02           # measured ~0.9 %; 5 % is the issue's bound
     s = sim.summary

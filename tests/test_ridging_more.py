@@ -37,7 +37,7 @@ def test_ridge_for_other_forcing(cpu_arch, overrides):
     for s, t in NARROW.items():
         case[s].update(t)
     cfg = load_case(case, FIXED_SOLVE + overrides)     # validate.py: every solver
-    ds = Simulation(cfg, None).run()
+    ds = Simulation(cfg, None).run().fields
     _check_ridge(ds, cfg)
 
 
@@ -45,7 +45,7 @@ def test_ridge_for_other_forcing(cpu_arch, overrides):
 def test_ridging_225_piles_into_north_east_corner(cpu_arch):
     cfg = load_case(CASES / "ridging_225.toml", ["time.duration=18000", "output.interval=3600",
                                                  "time.dt=18"])      # as above
-    ds = Simulation(cfg, None).run()
+    ds = Simulation(cfg, None).run().fields
     h = ds["thickness"].isel(time=-1).values          # (y, x)
     ny, nx = h.shape
     ne = h[-3:, -3:].mean()

@@ -116,7 +116,7 @@ def run(case: str, overrides: list[str], out: Path, name: str):
     cfg = load_case(CASES / case, ["output.pictures=false", *overrides])
     backend.restart()               # the kernels from the offline cache, not compiled anew
     sim = Simulation(cfg, out / "runs" / name)
-    ds = sim.run()
+    ds = sim.run().fields
     return ds.load(), sim.summary, cfg
 
 
