@@ -25,7 +25,8 @@ DIRNAME = "checkpoints"
 KEEP = 2
 # keys that --resume may change: they do not enter the state (time.duration extends a run)
 RESUME_KEYS = (("time", "duration"), ("output", "checkpoint_interval"), ("output", "pictures"),
-               ("output", "combine"), ("solver", "check_interval"), ("solver", "cfl_max"),
+               ("output", "combine"), ("output", "background"),
+               ("solver", "check_interval"), ("solver", "cfl_max"),
                ("solver", "stop_unconverged"))
 
 
@@ -57,53 +58,75 @@ def path_for(run_dir: Path, steps: int) -> Path:
     return Path(run_dir) / DIRNAME / f"restart_{steps:09d}.nc"
 
 
-def write(run_dir: Path, model, schedule: dict, series=None, attrs: dict | None = None) -> Path:
+def write(run_dir: Path, model, schedule: dict, series=None, attrs: dict | None = None,
+          writer=None) -> Path:
     """Write the checkpoint of ``model`` at its current step; returns its path.
 
     ``schedule``: the simulation's bookkeeping (next output times, initial mass, wall
     time so far), stored as JSON.  ``series``: a :class:`taichi_ice.series.PointSeries`
-    whose samples are stored too."""
+    whose samples are stored too.  ``writer``: a :class:`taichi_ice.records.Writer` that
+    writes the file (after the records before it) from a copy of the state taken now."""
     from .records import write_new
     path = path_for(run_dir, model.steps)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_new(path, lambda nc: _fill(nc, model, schedule, series, attrs), fsync=True)
-    for old in sorted(path.parent.glob("restart_*.nc"))[:-KEEP]:
-        old.unlink()
+    content = _capture(model, schedule, series, attrs)
+
+    def job():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_new(path, lambda nc: _fill(nc, content), fsync=True)
+        for old in sorted(path.parent.glob("restart_*.nc"))[:-KEEP]:
+            old.unlink()
+    if writer is None:
+        job()
+    else:
+        writer.submit(job)
     return path
 
 
-def _fill(nc, model, schedule: dict, series, attrs) -> None:
-    """The checkpoint's contents, into the open (new) NetCDF4 file ``nc``."""
+def _capture(model, schedule: dict, series, attrs) -> dict:
+    """A copy of everything a checkpoint holds: global attributes, the fields by group,
+    the series' samples."""
     from . import __version__, backend
     from .config import to_toml
     state = backend.current()
     kept = {k: v for k, v in (attrs or {}).items() if k != "Conventions"}   # not CF data
-    nc.setncatts({**kept,
-                  "title": "taichi_ice restart file", "checkpoint_format": FORMAT,
-                  "taichi_ice_version": __version__,
-                  "taichi_version": ".".join(map(str, ti.__version__)),
-                  "arch": state.get("arch", ""), "fp": state.get("fp", ""),
-                  "configuration": to_toml(model.cfg),
-                  "schedule": json.dumps(schedule),
-                  "scalars": json.dumps(_scalars(model))})
-    for name, obj in _objects(model).items():
+    out = {"attrs": {**kept,
+                     "title": "taichi_ice restart file", "checkpoint_format": FORMAT,
+                     "taichi_ice_version": __version__,
+                     "taichi_version": ".".join(map(str, ti.__version__)),
+                     "arch": state.get("arch", ""), "fp": state.get("fp", ""),
+                     "configuration": to_toml(model.cfg),
+                     "schedule": json.dumps(schedule),
+                     "scalars": json.dumps(_scalars(model))},
+           "groups": {name: {key: field.to_numpy() for key, field in _fields(obj).items()}
+                      for name, obj in _objects(model).items()},
+           "series": None}
+    if series is not None:
+        out["series"] = (list(series.data), np.asarray(series.times, float),
+                         {name: {var: np.asarray(values, float)
+                                 for var, values in series.data[name].items()}
+                          for name in series.data})
+    return out
+
+
+def _fill(nc, content: dict) -> None:
+    """The checkpoint's contents (:func:`_capture`), into the open (new) NetCDF4 file."""
+    nc.setncatts(content["attrs"])
+    for name, arrays in content["groups"].items():
         grp = nc.createGroup(name)
-        for key, field in _fields(obj).items():
-            arr = field.to_numpy()
+        for key, arr in arrays.items():
             dims = tuple(f"{key}_{a}" for a in range(arr.ndim))
             for d, size in zip(dims, arr.shape):
                 grp.createDimension(d, size)
             grp.createVariable(key, arr.dtype, dims)[...] = arr
-    if series is not None:
+    if content["series"] is not None:
+        names, times, data = content["series"]
         grp = nc.createGroup("series")
-        names = list(series.data)
         grp.setncattr("points", json.dumps(names))
-        grp.createDimension("sample", len(series.times))
-        grp.createVariable("time", "f8", ("sample",))[:] = np.asarray(series.times, float)
+        grp.createDimension("sample", len(times))
+        grp.createVariable("time", "f8", ("sample",))[:] = times
         for idx, name in enumerate(names):
-            for var, values in series.data[name].items():
-                grp.createVariable(f"p{idx}_{var}", "f8", ("sample",))[:] = np.asarray(
-                    values, float)
+            for var, values in data[name].items():
+                grp.createVariable(f"p{idx}_{var}", "f8", ("sample",))[:] = values
     nc.setncattr("complete", 1)                 # last: a readable file has it
 
 

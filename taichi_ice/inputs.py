@@ -34,8 +34,11 @@ def materialised(inputs: dict | None, out):
                               "xarray.Dataset")
     holder = None
     if out is not None:
-        from .simulation import check_run_dir
+        from . import __version__
+        from .simulation import RUN_MARKER, check_run_dir
         check_run_dir(out)                    # nothing written into a directory refused
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / RUN_MARKER).write_text(f"taichi_ice {__version__}\n")
         folder = Path(out) / "inputs"
     else:
         holder = tempfile.TemporaryDirectory(prefix="taichi_ice_inputs_")

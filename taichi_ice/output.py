@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .records import Layout, RecordStream
+from .records import Layout, RecordStream, Writer
 
 REFERENCES = ("Wang R., Ji S., Yue Q.: Modified PIC method for numerical simulation of sea "
               "ice dynamics; Hibler W. D. (1979) J. Phys. Oceanogr. 9, 815-846; Shen H. T., "
@@ -473,8 +473,10 @@ class FieldSeries:
     """
 
     def __init__(self, model, out: Path | None, attrs: dict,
-                 keep_until: float | None = None, names: tuple | None = None):
+                 keep_until: float | None = None, names: tuple | None = None,
+                 writer: Writer | None = None):
         self.model = model
+        self.writer = writer or Writer()
         self.layout = FieldLayout(model, names if names is not None else field_names(model))
         self.names, self.scalars = self.layout.names, self.layout.scalars
         self.attrs = dict(attrs)
@@ -503,13 +505,14 @@ class FieldSeries:
 
     def write(self, rec: dict) -> None:
         if self.stream is not None:
-            self.stream.append(rec)
+            stream = self.stream
+            self.writer.submit(lambda: stream.append(rec))
         else:
             self.memory.append(rec)
 
     def finish(self) -> Path | None:
         """Combine the record files into ``fields.nc`` (its path; None in memory)."""
-        return self.stream.combine() if self.stream is not None else None
+        return _finish(self.stream, self.writer)
 
     def dataset(self) -> xr.Dataset:
         """The records in memory as the file would hold them, before CF decoding."""
@@ -532,6 +535,15 @@ class FieldSeries:
         if lay.geographic:
             coords.update({k: v for k, v in lay.static.items() if k in ("lon", "lat")})
         return xr.Dataset(data, coords=coords, attrs=self.attrs)
+
+
+def _finish(stream, writer) -> Path | None:
+    """The combine of ``stream`` after the writes before it (None in memory)."""
+    if stream is None:
+        return None
+    writer.submit(stream.combine)
+    writer.flush()
+    return stream.base
 
 
 class TrackLayout(Layout):
@@ -627,8 +639,10 @@ class TrackSeries:
     """
 
     def __init__(self, model, out: Path | None, attrs: dict,
-                 keep_until: float | None = None, stride: int = 1):
+                 keep_until: float | None = None, stride: int = 1,
+                 writer: Writer | None = None):
         self.model = model
+        self.writer = writer or Writer()
         self.stride = int(stride)
         n = model.particles.n
         idents = np.arange(0, n, self.stride, dtype=np.int32)
@@ -660,12 +674,14 @@ class TrackSeries:
 
     def write(self, rec: dict) -> None:
         if self.stream is not None:
-            self.stream.append(rec)
+            stream = self.stream
+            self.writer.submit(lambda: stream.append(rec))
         else:
             self.memory.append(rec)
 
     def finish(self) -> Path | None:
-        return self.stream.combine() if self.stream is not None else None
+        """Combine the record files into ``tracks.nc`` (its path; None in memory)."""
+        return _finish(self.stream, self.writer)
 
     def dataset(self) -> xr.Dataset:
         """The records in memory as the file would hold them, before CF decoding."""

@@ -216,3 +216,71 @@ class RecordStream:
                         self.layout.put(nc, n, self.layout.get(src, k))
                         n += 1
         write_new(self.base, fill)
+
+
+class Writer:
+    """Runs a run's file writes -- records, restart files, the combine -- in order, inline
+    (``background=False``) or on one background thread, so that the steps go on while a
+    record is compressed and written.  At most one write waits behind the one being
+    written: :meth:`submit` blocks until there is room, so memory holds at most two
+    records and a step is never held back longer than the write before it takes.  A
+    write's exception is raised again, as it was, by the next :meth:`submit` or
+    :meth:`flush`.  Every NetCDF write of the run goes through here (the HDF5 library is
+    not thread-safe), and the records before a restart file are on disk before it."""
+
+    def __init__(self, background: bool = False):
+        self.background = background
+        self.error: BaseException | None = None
+        self.waited = 0.0                     # s the steps were held by writes
+        if background:
+            import queue
+            import threading
+            self.queue = queue.Queue(maxsize=1)
+            self.thread = threading.Thread(target=self._loop, name="taichi_ice-writer",
+                                           daemon=True)
+            self.thread.start()
+
+    def _loop(self) -> None:
+        while True:
+            job = self.queue.get()
+            try:
+                if job is None:
+                    return
+                if self.error is None:        # after a failure, the rest is dropped
+                    job()
+            except BaseException as exc:      # noqa: BLE001 -- handed to the main thread
+                self.error = exc
+            finally:
+                self.queue.task_done()
+
+    def _raise(self) -> None:
+        if self.error is not None:
+            exc, self.error = self.error, None
+            raise exc
+
+    def submit(self, job) -> None:
+        """Run ``job()`` (now, or on the thread after the writes before it)."""
+        import time
+        self._raise()
+        t0 = time.perf_counter()
+        if self.background:
+            self.queue.put(job)
+        else:
+            job()
+        self.waited += time.perf_counter() - t0
+
+    def flush(self) -> None:
+        """Wait until every write submitted is done (and raise its error, if any)."""
+        if self.background:
+            import time
+            t0 = time.perf_counter()
+            self.queue.join()
+            self.waited += time.perf_counter() - t0
+        self._raise()
+
+    def close(self) -> None:
+        """Finish the writes and stop the thread; errors are left to :meth:`flush`."""
+        if self.background and self.thread.is_alive():
+            self.queue.join()
+            self.queue.put(None)
+            self.thread.join()

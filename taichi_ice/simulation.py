@@ -146,12 +146,14 @@ class Simulation:
                 (out / old).unlink(missing_ok=True)
             self._start_log()
         schedule["checkpoint_every"] = o["checkpoint_interval"]
+        from .records import Writer
+        self.writer = Writer(background=o["background"] and out is not None)
         fields = FieldSeries(m, out, self.attrs, keep_until=keep_until,
-                             names=self.field_names)
+                             names=self.field_names, writer=self.writer)
         tracks = None
         if o["particle_interval"] > 0 and m.particles is not None:
             tracks = TrackSeries(m, out, self.attrs, keep_until=keep_until,
-                                 stride=o["particle_stride"])
+                                 stride=o["particle_stride"], writer=self.writer)
         elif out is not None and self.restart is None:
             from .records import record_files
             (out / "tracks.nc").unlink(missing_ok=True)       # an earlier run's
@@ -200,13 +202,16 @@ class Simulation:
                                     or self.last_checkpoint != checkpoint.path_for(out, m.steps)):
                 self._checkpoint(schedule, t0)        # the end: a finished run can be extended
             ti.sync()
+            self.writer.flush()
             if o["combine"]:
                 self._combine(fields, tracks)
         except SimulationError:
+            self.writer.flush()             # the last good checkpoint is on disk
             if o["combine"]:                # a stop on a bad state: the records up to it
                 self._combine(fields, tracks)
             raise
         finally:
+            self.writer.close()
             if bar is not None:
                 bar.close()
         wall = schedule["wall_seconds"] + _time.perf_counter() - t0
@@ -219,6 +224,7 @@ class Simulation:
             "grid": [m.grid.ny, m.grid.nx],
             "simulated_seconds": m.time,
             "wall_seconds": wall,
+            "output_wait_seconds": self.writer.waited,
             "particle_steps_per_second": n * m.steps / wall if wall > 0 else 0.0,
             "mass_initial": mass0,
             "mass_final": m.particle_mass(),
@@ -353,7 +359,8 @@ class Simulation:
             raise SimulationError(f"step {m.steps} (t = {m.time:g} s): non-finite grid "
                                   f"velocity{self._kept()}")
         state = dict(schedule, wall_seconds=schedule["wall_seconds"] + _time.perf_counter() - t0)
-        self.last_checkpoint = checkpoint.write(self.out, m, state, self.series, self.attrs)
+        self.last_checkpoint = checkpoint.write(self.out, m, state, self.series, self.attrs,
+                                                writer=self.writer)
 
     def _start_log(self) -> None:
         import datetime as _dt

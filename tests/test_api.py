@@ -1,8 +1,10 @@
 """The Python API: taichi_ice.run returns a RunResult whose datasets are those of the run's
 files, decoded the same way."""
 import numpy as np
+import pytest
 
 import taichi_ice
+import taichi_ice.config
 
 
 def test_run_api_in_memory(cpu_arch):
@@ -29,3 +31,78 @@ def test_import_does_not_initialise_taichi():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        cwd=str(__import__("conftest").ROOT))
     assert r.returncode == 0, r.stderr
+
+
+def _inputs():
+    """A gridded wind (three records, linear in x, y and t) and an initial ice file on a
+    basin of 40 km x 30 km, as xarray Datasets."""
+    import xarray as xr
+    x, y, t = np.linspace(0.0, 40e3, 6), np.linspace(0.0, 30e3, 5), np.array([0.0, 1800.0,
+                                                                               3600.0])
+    T, Y, X = np.meshgrid(t, y, x, indexing="ij")
+    wind = xr.Dataset({"u": (("time", "y", "x"), 8.0 + 1e-4 * X - 2e-3 * T / 60.0,
+                             {"units": "m s-1"}),
+                       "v": (("time", "y", "x"), -3.0 + 5e-5 * Y, {"units": "m s-1"})},
+                      coords={"time": ("time", t, {"units": "seconds"}),
+                              "x": ("x", x, {"units": "m"}), "y": ("y", y, {"units": "m"})})
+    Y2, X2 = np.meshgrid(y, x, indexing="ij")
+    ice = xr.Dataset({"sit": (("y", "x"), 30.0 + 2e-4 * X2, {"units": "cm"}),
+                      "sic": (("y", "x"), 0.6 + 1e-5 * Y2, {"units": "1"})},
+                     coords={"x": ("x", x, {"units": "m"}), "y": ("y", y, {"units": "m"})})
+    return wind, ice
+
+
+INPUT_CASE = {"domain": {"length_x": 40e3, "length_y": 30e3}, "grid": {"dx": 2000.0},
+              "time": {"dt": 120.0, "duration": 1200.0},
+              "output": {"interval": 600.0, "pictures": False, "particle_interval": 600.0,
+                         "series": "P@20000,15000"}}
+
+
+def test_in_memory_inputs_give_the_files_result(cpu_arch, tmp_path):
+    """wind.file and ice.file as Datasets give the same run as the same data in files, in
+    memory and into a run directory (which keeps them in inputs/, for --resume)."""
+    import xarray as xr
+    wind, ice = _inputs()
+    wind.to_netcdf(tmp_path / "wind.nc")
+    ice.to_netcdf(tmp_path / "ice.nc")
+    files = taichi_ice.run(INPUT_CASE, {"wind.file": str(tmp_path / "wind.nc"),
+                                        "ice.file": str(tmp_path / "ice.nc")}, arch="cpu")
+    mem = taichi_ice.run(INPUT_CASE, arch="cpu", inputs={"wind.file": wind, "ice.file": ice})
+    disk = taichi_ice.run(INPUT_CASE, arch="cpu", out=tmp_path / "run",
+                          inputs={"wind.file": wind, "ice.file": ice})
+    assert (tmp_path / "run" / "inputs" / "wind_file.nc").is_file()
+    for res in (mem, disk):
+        for name in ("fields", "tracks", "particles"):
+            xr.testing.assert_identical(getattr(files, name).drop_attrs(deep=False),
+                                        getattr(res, name).drop_attrs(deep=False))
+    # the wind is not uniform: the ice moved, and not as one block
+    u = files.fields["u"].isel(time=-1).values
+    assert np.nanstd(u[u != 0]) > 1e-4
+    assert files.fields["concentration"].isel(time=0).max() < 0.95   # from ice.file
+    with pytest.raises(taichi_ice.config.ConfigError, match="inputs: key 'tide.file'"):
+        taichi_ice.run(INPUT_CASE, arch="cpu", inputs={"tide.file": wind})
+
+
+def test_result_times_are_decoded_as_the_files_are(cpu_arch, tmp_path):
+    """With a calendar, run(out=None) gives dates, the same as xr.open_dataset of the
+    run's files; the particles, tracks and point series are there too."""
+    import xarray as xr
+    case = dict(INPUT_CASE, time={"dt": 120.0, "duration": 1200.0,
+                                  "start": "2004-01-22T13:40:00+08:00"},
+                wind={"speed": 10.0, "direction": 270.0})
+    mem = taichi_ice.run(case, arch="cpu")
+    disk = taichi_ice.run(case, arch="cpu", out=tmp_path / "run")
+    t = mem.fields["time"].values
+    assert t.dtype.kind == "M" and str(t[0]) == "2004-01-22T05:40:00.000000000"
+    with xr.open_dataset(tmp_path / "run" / "fields.nc") as f:
+        np.testing.assert_array_equal(t, f["time"].values)
+    with xr.open_dataset(tmp_path / "run" / "tracks.nc") as f:
+        np.testing.assert_array_equal(mem.tracks["time"].values, f["time"].values)
+    with xr.open_dataset(tmp_path / "run" / "series_P.nc") as f:
+        xr.testing.assert_identical(mem.series["P"].drop_attrs(deep=False),
+                                    f.drop_attrs(deep=False))
+    assert mem.particles.sizes["particle"] == disk.particles.sizes["particle"] > 0
+    assert mem.tracks.sizes["obs"] == 3 and mem.summary["steps"] == 10
+    tree = mem.to_datatree()
+    assert set(tree.children) == {"fields", "particles", "tracks", "series"}
+    assert disk.summary == taichi_ice.open_run(tmp_path / "run").summary

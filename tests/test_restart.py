@@ -4,8 +4,9 @@ As CICE's exact-restart test: a run of T, and a run of T/2 restarted for T/2 mor
 the same state bit for bit (every field of the grid, the particles and their cell lists,
 compared through the final restart files, plus particles.nc, fields.nc, tracks.nc and a
 point series), here with the halves on 1 thread and the reference on 2, so that the same
-test shows the bits do not depend on the thread count.  A run killed with SIGKILL leaves
-readable files and resumes to the same state.  The case has more particles than the serial
+test shows the bits do not depend on the thread count.  A run killed with SIGKILL -- at
+any moment, or in the middle of writing a record -- leaves readable files with every
+completed record, and resumes to the same state.  The case has more particles than the serial
 threshold (``SERIAL_CELLS // 4``), so the particle loops run in parallel, and uses the
 tiled P2G of large CPU runs.
 """
@@ -149,11 +150,68 @@ def test_killed_run_resumes_to_the_same_state(full, tmp_path):
     child.send_signal(signal.SIGKILL)
     child.wait()
     assert child.returncode == -signal.SIGKILL
-    for path in list(out.glob("*.nc")) + list((out / "checkpoints").glob("restart_*.nc")):
+    for path in [*out.glob("*.nc"), *(out / "checkpoints").glob("restart_*.nc"),
+                 *(out / "records").glob("*.nc")]:
         with netCDF4.Dataset(path):          # whole files only: no half-written NetCDF
             pass
     r = cli("run", "--resume", str(out), "--quiet", "--threads", "2", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+    assert_same_state(state(full), state(out))
+    assert_same_outputs(full, out)
+
+
+MID_RECORD = """
+import sys, time
+from taichi_ice import cli, output
+put = output.FieldLayout.put
+def slow_put(self, nc, k, rec):
+    if rec["time"] >= 900.0:                 # the third record: half of it, then wait
+        nc["time"][k] = rec["time"]
+        nc[self.names[0]][k] = rec[self.names[0]]
+        nc.sync()
+        print("mid-record", file=sys.stderr, flush=True)
+        time.sleep(600)
+    put(self, nc, k, rec)
+output.FieldLayout.put = slow_put
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_run_killed_in_the_middle_of_a_record_keeps_the_others_and_resumes(full, tmp_path):
+    """SIGKILL while the third record of fields.nc is half written: the two before it open
+    at once, through taichi_ice.open_run and through xr.open_mfdataset of the record
+    files, and --resume ends in the uninterrupted run's state and files."""
+    import taichi_ice
+    out = tmp_path / "mid"
+    script = tmp_path / "mid.py"
+    script.write_text(MID_RECORD)
+    sets = [a for s in SETTINGS for a in ("--set", s)]
+    _, env = command()
+    child = subprocess.Popen([sys.executable, str(script), "run", str(CASE), "--out", str(out),
+                              "--quiet", "--deterministic", "--threads", "2", *sets],
+                             cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
+    said = ""
+    for line in child.stderr:
+        said += line
+        if line.strip() == "mid-record":
+            break
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    assert "mid-record" in said, said
+    assert len(list((out / "records").glob("fields_*.nc.tmp"))) == 1   # the half record
+    res = taichi_ice.open_run(out, decode_times=False)
+    assert res.fields["time"].values.tolist() == [0.0, 450.0]
+    assert res.tracks["time"].values[0].tolist() == [0.0, 450.0]
+    assert np.isfinite(res.fields["thickness"].values).all()
+    res.close()
+    with xr.open_mfdataset(str(out / "records" / "fields_*.nc"), data_vars="minimal",
+                           decode_times=False) as ds:
+        assert ds.sizes["time"] == 2 and ds["land_mask"].dims == ("y", "x")
+    r = cli("run", "--resume", str(out), "--quiet", "--threads", "2", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "resumed from restart_000000050.nc" in (out / "run.log").read_text()
+    assert not (out / "records").exists()            # combined: fields.nc, tracks.nc
     assert_same_state(state(full), state(out))
     assert_same_outputs(full, out)
 

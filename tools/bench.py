@@ -6,6 +6,7 @@
     python tools/bench.py --particles 1e6 --compare-deterministic   # its cost, side by side
     python tools/bench.py --particles 1e6 --compare-methods   # the momentum solvers' work
     python tools/bench.py --compare-methods --box 8000 --warm 36 --methods picard,jfnk
+    python tools/bench.py --output [--configs 256x10x1,2560x10x1]   # the fields writer
 
 The basin is square, ``--per-cell`` squared particles per 1 km cell, compact 0.5 m ice
 (Shen strength) under a 10 m/s wind from 240 degrees, with Coriolis.  After ``--warm``
@@ -15,6 +16,8 @@ split into one kernel per phase.  ``--table`` runs each N in a fresh process (so
 row's peak RSS is its own).  ``--peers`` runs the transfer phases written plainly in
 NumPy and Numba (``tools/baselines.py``) on the same particles, checks they agree with
 taichi_ice and prints the time ratios.  ``--p2g`` chooses the P2G scatter strategy.
+``--output`` times the writer of fields.nc against the record count and the grid size
+(``tools/output_bench.py``): ``--configs`` CELLSxRECORDSxZLIB_LEVEL, comma-separated.
 """
 
 import argparse
@@ -434,7 +437,18 @@ def main() -> None:
                     help="time the P2G strategies side by side instead")
     ap.add_argument("--compare-deterministic", action="store_true",
                     help="time the default and the deterministic mode side by side instead")
+    ap.add_argument("--output", action="store_true",
+                    help="time the fields writer per record (tools/output_bench.py)")
+    ap.add_argument("--configs", help="--output: CELLSxRECORDSxLEVEL,... (default: records "
+                                      "10, 100, 1000 at 256^2; 512^2 to 2560^2; zlib levels)")
     args = ap.parse_args()
+    if args.output:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        import output_bench
+        configs = output_bench.DEFAULT if not args.configs else [
+            tuple(int(v) for v in c.split("x")) for c in args.configs.split(",")]
+        output_bench.table(configs, args.budget)
+        return
     if args.compare_deterministic:
         print(json.dumps(compare_deterministic(args), indent=2))
         return
