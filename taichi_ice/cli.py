@@ -220,16 +220,16 @@ def _cmd_ensemble(args) -> int:
 
 
 def _cmd_render(args) -> int:
-    import xarray as xr
-
     from .config import tomllib
-
     from .render import load_particles, render_run
-    path = Path(args.run_dir) / "fields.nc"
-    if not path.is_file():
-        return _fail(f"{path}: not found; allowed: a run directory written by taichi-ice run")
+    from .result import open_fields, stream_paths
+    paths = stream_paths(Path(args.run_dir), "fields")
+    path = paths[0] if paths else Path(args.run_dir) / "fields.nc"
+    if not paths:
+        return _fail(f"{path}: not found, nor record files in records/; allowed: a run "
+                     "directory written by taichi-ice run")
     try:
-        with xr.open_dataset(path, decode_times=False) as ds:
+        with open_fields(Path(args.run_dir), decode_times=False) as ds:
             ds = ds.load()
         cfg = load_case(tomllib.loads(ds.attrs["configuration"]), check_files=False)
     except (OSError, KeyError, ValueError) as exc:

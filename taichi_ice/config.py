@@ -126,9 +126,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                    "2k, ...)"),
         "fields": Key(str, "", doc="the variables of fields.nc, comma-separated (e.g. "
                                    "thickness,concentration,u,v); empty: all"),
-        "background": Key(bool, True, doc="write records and restart files on a background "
-                                          "thread while the steps go on (at most one waits "
-                                          "behind the one being written)"),
+        "background": Key(bool, False, doc="write records and restart files on a "
+                                           "background thread (at most one waits behind "
+                                           "the one being written); off: Taichi 1.7 holds "
+                                           "Python's lock while a kernel runs, so on the CPU "
+                                           "the writes do not overlap the steps"),
         "combine": Key(bool, True, doc="at the end, combine the per-record files of "
                                        "records/ into fields.nc and tracks.nc; false: keep "
                                        "them (open with xr.open_mfdataset)"),

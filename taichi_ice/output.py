@@ -365,9 +365,17 @@ def axis_attrs(model, name: str) -> dict:
 
 # compression of the time-dependent variables (zlib with byte shuffle, which every NetCDF4
 # reader has): level 1 writes 2.4x faster than level 4 for files 4 % larger (tools/bench.py
-# --output; README "Output format"); tiles of at most TILE x TILE cells per record
+# --output; README "Output format"); tiles of at most TILE x TILE cells per record, in
+# equal parts (tile())
 COMPLEVEL = 1
 TILE = 512
+
+
+def tile(n: int) -> int:
+    """The chunk length of an axis of ``n`` cells: at most :data:`TILE`, in equal parts
+    (no chunk mostly past the edge: HDF5 stores every chunk whole)."""
+    parts = -(-n // TILE)
+    return -(-n // parts)
 
 
 def field_names(model, chosen: str = "") -> tuple:
@@ -428,7 +436,7 @@ class FieldLayout(Layout):
                           if self.geographic and dims == ("y", "x") and name not in
                           ("lon", "lat") else vattrs)
             var[...] = vals
-        chunks = (1,) + tuple(min(n, TILE) for n in self.shape)
+        chunks = (1,) + tuple(tile(n) for n in self.shape)
         for name in self.names:
             var = nc.createVariable(name, "f4" if name in SINGLE else "f8",
                                     ("time",) + self.dims, zlib=COMPLEVEL > 0,

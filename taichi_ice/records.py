@@ -131,42 +131,51 @@ class RecordStream:
         self._reconcile(keep_until)
 
     def _reconcile(self, keep_until: float) -> None:
+        """Keep the records at times up to ``keep_until``; a file that cannot be read, or
+        a record missing before that time, stops the resume with one line (they are not
+        computed again, so dropping them would lose output silently)."""
+        from .checkpoint import CheckpointError
         from .output import continued_attrs
         limit = keep_until + 1e-12 * abs(keep_until)
-        n_base = 0
+
+        def read(path):
+            try:
+                with _open(path) as nc:
+                    self.layout.check(nc, path)
+                    history = nc.getncattr("history") if "history" in nc.ncattrs() else ""
+                    return self.layout.times(nc), history
+            except (OSError, KeyError, IndexError, ValueError) as exc:
+                why = " ".join(str(exc).split())[:200]
+                raise CheckpointError(
+                    f"--resume {self.out}: {path.name if path == self.base else path} is "
+                    f"unreadable or not this run's ({why}); allowed: the files the run "
+                    "wrote (restore it from a copy, or start the run again)") from None
+        n_base, history = 0, None
         if self.base.is_file():
-            with _open(self.base) as nc:
-                self.layout.check(nc, self.base)
-                t = self.layout.times(nc)
-                history = nc.getncattr("history") if "history" in nc.ncattrs() else ""
-            self.attrs = continued_attrs(self.attrs, history)
+            t, history = read(self.base)
             n_base = len(t)
             keep = int(np.searchsorted(t, limit, side="right"))
             if keep < n_base:                   # resumed before the base's end
                 self._rewrite([(self.base, range(keep))])
                 n_base = keep
         self.count = n_base
-        first = not self.base.is_file()
         for index, path in record_files(self.out, self.stem):
             if index < n_base:                  # combined already (a kill after the rename)
                 path.unlink()
                 continue
-            ok = index == self.count
-            if ok:
-                try:
-                    with _open(path) as nc:
-                        self.layout.check(nc, path)
-                        ok = float(self.layout.times(nc)[0]) <= limit
-                        if ok and first:            # the run's history starts here
-                            first = False
-                            self.attrs = continued_attrs(self.attrs, nc.getncattr(
-                                "history") if "history" in nc.ncattrs() else "")
-                except (OSError, IndexError, ValueError):
-                    ok = False
-            if ok:
-                self.count += 1
-            else:                               # after the checkpoint: written again
+            t, first_history = read(path)
+            if t[0] > limit:                    # after the checkpoint: written again
                 path.unlink()
+                continue
+            if index != self.count:
+                raise CheckpointError(
+                    f"--resume {self.out}: {record_path(self.out, self.stem, self.count)} "
+                    f"is missing (record {self.count}, before the checkpoint's t = "
+                    f"{keep_until:g} s); allowed: the files the run wrote")
+            if history is None:                 # the run's history starts here
+                history = first_history
+            self.count += 1
+        self.attrs = continued_attrs(self.attrs, history or "")
 
     def append(self, rec: dict) -> None:
         """Write record ``rec`` (``time`` and the layout's variables) as the next file."""

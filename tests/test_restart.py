@@ -112,8 +112,9 @@ def test_exact_restart_on_another_thread_count(full, tmp_path):
     """T/2, then --resume with --set time.duration = T: the same bits as one run of T.
     Both halves run on 1 thread and the reference on 2, so the same comparison shows
     that a run does not depend on the thread count (the issue's determinism test)."""
-    half = tmp_path / "half"
-    run_case(half, f"time.duration={T / 2}", threads=1, cwd=tmp_path)
+    half = tmp_path / "half"           # (the halves write on the background thread)
+    run_case(half, f"time.duration={T / 2}", "output.background=true", threads=1,
+             cwd=tmp_path)
     with xr.open_dataset(half / "fields.nc", decode_times=False) as ds:
         assert ds["time"].values.tolist() == [0.0, 450.0, 900.0]
     r = cli("run", "--resume", str(half), "--quiet", "--threads", "1", "--set",

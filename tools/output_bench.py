@@ -8,6 +8,9 @@ exactly 0 or 1, and round-off noise in every float.  It times
 ``FieldSeries.append`` for every record (the record file: layout, compression, write,
 rename), then ``finish`` (the combine into fields.nc), and reports the wall time per record
 (median, first and last tenth), the bytes per record and the peak RSS.
+
+    python tools/output_bench.py --levels RUN/fields.nc   # zlib levels on a run's fields
+    python tools/output_bench.py --overlap CELLS STEPS   # inline against background writes
 """
 import json
 import os
@@ -125,10 +128,97 @@ def table(configs, budget: float | None = None) -> list[dict]:
     return rows
 
 
+def levels(path: str, repeat: int = 3) -> list[dict]:
+    """Re-write the last record of a run's fields.nc, tiled to about 1000 x 1000 cells, at
+    each zlib level: the best of ``repeat`` write times and the file size (real fields
+    compress far better than the stand-in's round-off-noise texture)."""
+    import netCDF4
+    import xarray as xr
+
+    from taichi_ice.output import tile
+    with xr.open_dataset(path, decode_times=False) as ds:
+        names = [k for k in ds.data_vars if ds[k].ndim == 3 and ds[k].dims[0] == "time"]
+        last = {k: ds[k].isel(time=-1).values for k in names}
+    reps = max(1, round(1000 / max(a.shape[0] for a in last.values())))
+    rec = {k: np.tile(a, (reps, reps)) for k, a in last.items()}
+    shape = next(iter(rec.values())).shape
+    raw = sum(a.nbytes for a in rec.values())
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="taichi_ice_levels_") as d:
+        for level in (0, 1, 2, 4, 6, 9):
+            best = float("inf")
+            for _ in range(repeat):
+                p = os.path.join(d, f"level{level}.nc")
+                t0 = time.perf_counter()
+                with netCDF4.Dataset(p, "w") as nc:
+                    nc.createDimension("time", None)
+                    nc.createDimension("y", shape[0])
+                    nc.createDimension("x", shape[1])
+                    for k, a in rec.items():
+                        v = nc.createVariable(k, a.dtype, ("time", "y", "x"), zlib=level > 0,
+                                              complevel=level, shuffle=True,
+                                              chunksizes=(1, tile(shape[0]), tile(shape[1])))
+                        v[0] = a
+                best = min(best, time.perf_counter() - t0)
+            size = os.path.getsize(p)
+            rows.append({"level": level, "seconds": best, "MB": size / 1e6,
+                         "ratio": raw / size, "MB_per_s": raw / 1e6 / best})
+    print(f"{len(rec)} fields of {path}, tiled to {shape[0]} x {shape[1]} cells "
+          f"({raw / 1e6:.1f} MB raw)")
+    print("| zlib level | s per record | MB per record | compression | raw MB/s |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['level']} | {r['seconds']:.3f} | {r['MB']:.1f} | {r['ratio']:.2f}x | "
+              f"{r['MB_per_s']:.0f} |")
+    return rows
+
+
+def overlap(cells: int, steps: int, arch: str = "cpu") -> dict:
+    """A real model (a basin of ``cells``^2 cells of 1 km, 2 x 2 particles per cell) run
+    for ``steps`` steps with a fields record after every step and tracks every step, with
+    the writes inline and on the background thread, side by side in this process (after
+    one untimed run that compiles the kernels): wall time per step and the time the steps
+    were held by writes."""
+    from taichi_ice import backend
+    from taichi_ice.config import load_case
+    from taichi_ice.simulation import Simulation
+    backend.init(arch)
+    dt = 60.0
+
+    def case(steps, background):
+        return load_case({"case": {"name": "overlap"},
+                          "domain": {"length_x": cells * 1000.0, "length_y": cells * 1000.0},
+                          "grid": {"dx": 1000.0}, "particles": {"per_cell": 2},
+                          "time": {"dt": dt, "duration": steps * dt},
+                          "ice": {"thickness": 0.5}, "wind": {"speed": 10.0,
+                                                              "direction": 240.0},
+                          "physics": {"coriolis": 1.46e-4},
+                          "output": {"interval": dt, "particle_interval": dt,
+                                     "pictures": False, "background": background}})
+    out = {"cells": cells, "steps": steps, "particles": 4 * cells * cells}
+    with tempfile.TemporaryDirectory(prefix="taichi_ice_overlap_", dir=os.environ.get(
+            "TAICHI_ICE_BENCH_DIR")) as d:
+        Simulation(case(2, False), os.path.join(d, "warm")).run().close()
+        for mode in ("inline", "background", "inline", "background"):
+            sim = Simulation(case(steps, mode == "background"), os.path.join(d, mode))
+            t0 = time.perf_counter()
+            sim.run().close()
+            wall = time.perf_counter() - t0
+            s = sim.summary
+            out.setdefault(mode, []).append({"wall_s": wall, "step_s": wall / steps,
+                                             "held_s": s["output_wait_seconds"]})
+    return out
+
+
 DEFAULT = ([(256, n, 1) for n in (10, 100, 1000)]
            + [(c, 10, 1) for c in (512, 1024, 2560)]
            + [(1024, 10, level) for level in (0, 4, 9)])
 
 
 if __name__ == "__main__":
-    print(json.dumps(one(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))))
+    if sys.argv[1] == "--levels":
+        levels(sys.argv[2])
+    elif sys.argv[1] == "--overlap":
+        print(json.dumps(overlap(int(sys.argv[2]), int(sys.argv[3])), indent=1))
+    else:
+        print(json.dumps(one(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))))
