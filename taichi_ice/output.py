@@ -9,7 +9,9 @@ Every file follows CF-1.8 (global attributes from :func:`global_attrs`; the READ
 ``particles.nc`` the final particles (:func:`particles_dataset`), ``tracks.nc`` the
 particles' trajectories, a CF discrete-sampling-geometry file (:class:`TrackSeries`).
 Each is written through a temporary name and renamed, so a run killed at any moment --
-SIGKILL included -- leaves every file whole: the previous version or the new one.
+SIGKILL included -- leaves every file whole: the previous version or the new one.  While a
+run goes, each record of ``fields.nc`` and ``tracks.nc`` is a file of its own, combined at
+the end (:mod:`taichi_ice.records`).
 """
 from __future__ import annotations
 
@@ -364,9 +366,9 @@ def axis_attrs(model, name: str) -> dict:
 
 
 # compression of the time-dependent variables (zlib with byte shuffle, which every NetCDF4
-# reader has): level 1 writes 2.4x faster than level 4 for files 4 % larger (tools/bench.py
-# --output; README "Output format"); tiles of at most TILE x TILE cells per record, in
-# equal parts (tile())
+# reader has): on the Hunke box's fields level 1 writes 1.9x faster than level 4 for files
+# 6 % larger (tools/output_bench.py --levels; README "Output format"); tiles of at most
+# TILE x TILE cells per record, in equal parts (tile())
 COMPLEVEL = 1
 TILE = 512
 

@@ -83,7 +83,8 @@ def one(cells: int, records: int, complevel: int) -> dict:
         combine = time.perf_counter() - t0
         total = os.path.getsize(path)
     tenth = max(1, records // 10)
-    raw = sum(a.nbytes for a in fields(model, 0, rng).values())
+    from taichi_ice.output import ICE_FIELDS, SINGLE
+    raw = sum(cells * cells * (4 if k in SINGLE else 8) for k in ICE_FIELDS)
     return {"cells": cells, "records": records, "complevel": complevel,
             "median_s": statistics.median(times),
             "first_tenth_s": statistics.median(times[:tenth]),
