@@ -465,7 +465,44 @@ class FieldLayout(Layout):
         return rec
 
 
-class FieldSeries:
+class _Series:
+    """What the fields and the tracks share: records to a :class:`RecordStream` of the run
+    directory through a :class:`Writer`, or to memory without one."""
+
+    stem = ""
+
+    def _start(self, out, attrs: dict, keep_until, writer) -> None:
+        self.writer = writer or Writer()
+        self.memory: list[dict] | None = None
+        self.stream = None
+        if out is None:
+            self.memory = []
+        else:
+            self.stream = RecordStream(out, self.stem, self.layout, attrs, keep_until)
+
+    @property
+    def count(self) -> int:
+        return self.stream.count if self.stream is not None else len(self.memory)
+
+    def write(self, rec: dict) -> None:
+        """Write a record (:meth:`record`'s) -- a file of its own, or into memory."""
+        if self.stream is not None:
+            stream = self.stream
+            self.writer.submit(lambda: stream.append(rec))
+        else:
+            self.memory.append(rec)
+
+    def finish(self) -> Path | None:
+        """Combine the record files into ``<stem>.nc`` after the writes before it; its
+        path (None in memory)."""
+        if self.stream is None:
+            return None
+        self.writer.submit(self.stream.combine)
+        self.writer.flush()
+        return self.stream.base
+
+
+class FieldSeries(_Series):
     """Field snapshots on (time, y, x) -- (time, lat, lon) on a lonlat grid: with a run
     directory ``out``, each :meth:`append` writes a record file and :meth:`finish` combines
     them into ``fields.nc`` (:mod:`taichi_ice.records`); without one, the records are kept
@@ -482,25 +519,16 @@ class FieldSeries:
     names : the variables written (default: :func:`field_names`).
     """
 
+    stem = "fields"
+
     def __init__(self, model, out: Path | None, attrs: dict,
                  keep_until: float | None = None, names: tuple | None = None,
                  writer: Writer | None = None):
         self.model = model
-        self.writer = writer or Writer()
         self.layout = FieldLayout(model, names if names is not None else field_names(model))
         self.names, self.scalars = self.layout.names, self.layout.scalars
-        self.attrs = dict(attrs)
-        self.memory: list[dict] | None = None
-        self.stream = None
-        if out is None:
-            self.memory = []
-        else:
-            self.stream = RecordStream(out, "fields", self.layout, attrs, keep_until)
-            self.attrs = self.stream.attrs
-
-    @property
-    def count(self) -> int:
-        return self.stream.count if self.stream is not None else len(self.memory)
+        self._start(out, attrs, keep_until, writer)
+        self.attrs = dict(self.stream.attrs if self.stream is not None else attrs)
 
     def record(self, time: float, snap: dict[str, np.ndarray]) -> dict:
         """The record of ``snap`` at ``time``: its variables of this file, the solver
@@ -512,17 +540,6 @@ class FieldSeries:
 
     def append(self, time: float, snap: dict[str, np.ndarray]) -> None:
         self.write(self.record(time, snap))
-
-    def write(self, rec: dict) -> None:
-        if self.stream is not None:
-            stream = self.stream
-            self.writer.submit(lambda: stream.append(rec))
-        else:
-            self.memory.append(rec)
-
-    def finish(self) -> Path | None:
-        """Combine the record files into ``fields.nc`` (its path; None in memory)."""
-        return _finish(self.stream, self.writer)
 
     def dataset(self) -> xr.Dataset:
         """The records in memory as the file would hold them, before CF decoding."""
@@ -545,15 +562,6 @@ class FieldSeries:
         if lay.geographic:
             coords.update({k: v for k, v in lay.static.items() if k in ("lon", "lat")})
         return xr.Dataset(data, coords=coords, attrs=self.attrs)
-
-
-def _finish(stream, writer) -> Path | None:
-    """The combine of ``stream`` after the writes before it (None in memory)."""
-    if stream is None:
-        return None
-    writer.submit(stream.combine)
-    writer.flush()
-    return stream.base
 
 
 class TrackLayout(Layout):
@@ -632,7 +640,7 @@ class TrackLayout(Layout):
         return rec
 
 
-class TrackSeries:
+class TrackSeries(_Series):
     """Particle trajectories, ``tracks.nc`` (:class:`TrackLayout`): every ``stride``-th
     particle by ident (``output.particle_stride``), a record per :meth:`append` -- a record
     file with a run directory (:mod:`taichi_ice.records`; :meth:`finish` combines them),
@@ -648,29 +656,21 @@ class TrackSeries:
     stride : follow particles 0, stride, 2 stride, ... (by ident).
     """
 
+    stem = "tracks"
+
     def __init__(self, model, out: Path | None, attrs: dict,
                  keep_until: float | None = None, stride: int = 1,
                  writer: Writer | None = None):
         self.model = model
-        self.writer = writer or Writer()
         self.stride = int(stride)
         n = model.particles.n
         idents = np.arange(0, n, self.stride, dtype=np.int32)
         mass = model.particles.to_numpy(("mass",))["mass"][::self.stride]
         self.layout = TrackLayout(model, idents, mass)
         self.n, self.names = self.layout.n, self.layout.names
-        self.attrs = {**attrs, "featureType": "trajectory"}
-        self.memory: list[dict] | None = None
-        self.stream = None
-        if out is None:
-            self.memory = []
-        else:
-            self.stream = RecordStream(out, "tracks", self.layout, attrs, keep_until)
-            self.attrs = {**self.stream.attrs, "featureType": "trajectory"}
-
-    @property
-    def count(self) -> int:
-        return self.stream.count if self.stream is not None else len(self.memory)
+        self._start(out, attrs, keep_until, writer)
+        self.attrs = {**(self.stream.attrs if self.stream is not None else attrs),
+                      "featureType": "trajectory"}
 
     def record(self, time: float) -> dict:
         """The followed particles now."""
@@ -681,17 +681,6 @@ class TrackSeries:
 
     def append(self, time: float) -> None:
         self.write(self.record(time))
-
-    def write(self, rec: dict) -> None:
-        if self.stream is not None:
-            stream = self.stream
-            self.writer.submit(lambda: stream.append(rec))
-        else:
-            self.memory.append(rec)
-
-    def finish(self) -> Path | None:
-        """Combine the record files into ``tracks.nc`` (its path; None in memory)."""
-        return _finish(self.stream, self.writer)
 
     def dataset(self) -> xr.Dataset:
         """The records in memory as the file would hold them, before CF decoding."""

@@ -153,6 +153,7 @@ class RecordStream:
         n_base, history = 0, None
         if self.base.is_file():
             t, history = read(self.base)
+            self.attrs = continued_attrs(self.attrs, history)
             n_base = len(t)
             keep = int(np.searchsorted(t, limit, side="right"))
             if keep < n_base:                   # resumed before the base's end
@@ -174,8 +175,8 @@ class RecordStream:
                     f"{keep_until:g} s); allowed: the files the run wrote")
             if history is None:                 # the run's history starts here
                 history = first_history
+                self.attrs = continued_attrs(self.attrs, history)
             self.count += 1
-        self.attrs = continued_attrs(self.attrs, history or "")
 
     def append(self, rec: dict) -> None:
         """Write record ``rec`` (``time`` and the layout's variables) as the next file."""
