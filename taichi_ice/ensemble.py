@@ -487,10 +487,12 @@ def _seconds(t) -> np.ndarray:
 
 
 def _member_dataset(run_dir: Path, stations: list):
-    """fields.nc of a member, with its point series (``series_<var>`` on
+    """The fields of a member, with its point series (``series_<var>`` on
     (station, series_time)) joined."""
     import xarray as xr
-    with xr.open_dataset(run_dir / "fields.nc") as ds:
+
+    from .result import open_fields
+    with open_fields(run_dir) as ds:              # (also with output.combine = false)
         ds = ds.load()
     if stations:
         parts = []

@@ -221,17 +221,20 @@ def render_run(ds, cfg: dict, out: Path, particles: dict | None = None) -> list[
         old.unlink()
     paths = []
     name = cfg["case"]["name"]
-    if "thickness" in ds and cfg["domain"]["kind"] != "lonlat":
+
+    def have(*names):                                # output.fields may leave some out
+        return all(k in ds for k in names)
+    if have("thickness", "u", "v", "concentration") and cfg["domain"]["kind"] != "lonlat":
         for k in range(ds.sizes["time"]):
             p = out / f"thickness_{k:04d}.png"
             thickness_map(ds, k, p, title=name)
             paths.append(p)
-    if "shear" in ds:
+    if have("shear", "concentration"):
         paths.append(shear_map(ds, ds.sizes["time"] - 1, out / "shear.png", title=name))
-    if "ssh" in ds:
+    if have("ssh", "u_ocean", "v_ocean"):
         from .tide_figures import tide_pictures
         paths += tide_pictures(ds, cfg, out)
-    if "thickness" in ds and cfg["domain"]["kind"] == "lonlat":
+    if have("thickness", "concentration") and cfg["domain"]["kind"] == "lonlat":
         from .tide_figures import lonlat_ice_pictures
         paths += lonlat_ice_pictures(ds, cfg, out)
     if "thickness" in ds and is_ridging_case(cfg):

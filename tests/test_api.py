@@ -106,3 +106,22 @@ def test_result_times_are_decoded_as_the_files_are(cpu_arch, tmp_path):
     tree = mem.to_datatree()
     assert set(tree.children) == {"fields", "particles", "tracks", "series"}
     assert disk.summary == taichi_ice.open_run(tmp_path / "run").summary
+
+
+def test_chosen_fields_and_particle_stride_in_a_run(cpu_arch, tmp_path):
+    """output.fields writes only the variables named (and the pictures that need others
+    are left out, not failed); output.particle_stride follows every k-th particle."""
+    case = dict(INPUT_CASE, wind={"speed": 10.0, "direction": 270.0},
+                output={**INPUT_CASE["output"], "pictures": True, "fields": "thickness,shear",
+                        "particle_stride": 5})
+    res = taichi_ice.run(case, arch="cpu", out=tmp_path / "run")
+    timed = {k for k in res.fields.data_vars if "time" in res.fields[k].dims}
+    assert timed == {"thickness", "shear", "solver_iterations", "solver_residual",
+                     "solver_unconverged"}
+    n = res.particles.sizes["particle"]
+    assert res.tracks.sizes["trajectory"] == -(-n // 5)
+    np.testing.assert_array_equal(res.tracks["trajectory"].values[:3], [0, 5, 10])
+    np.testing.assert_array_equal(res.tracks["x"].isel(obs=-1).values,
+                                  res.particles["x"].values[::5])
+    assert (tmp_path / "run" / "particles_thickness.png").is_file()
+    assert not list((tmp_path / "run").glob("thickness_*.png"))   # needs u, v
