@@ -142,6 +142,27 @@ def test_field_series_writes_a_file_per_record_and_continues_from_keep_until(tmp
     assert FieldSeries(m, tmp_path, {}).count == 0 and not path.exists()
 
 
+def test_record_files_are_cf_files_of_their_own(tmp_path, cf):
+    """A record file, read alone (a run going, or killed), passes the checker as the
+    combined file does."""
+    from taichi_ice.output import FieldSeries, TrackSeries
+    from taichi_ice.records import record_files
+    m = fake_model(n=20)
+    attrs = {"Conventions": "CF-1.8", "title": "t", "history": "h", "source": "s",
+             "references": "r"}
+    fs, ts = FieldSeries(m, tmp_path, attrs), TrackSeries(m, tmp_path, attrs)
+    for k in range(2):
+        fs.append(600.0 * k, snap(m, 600.0 * k))
+        ts.append(600.0 * k)
+    def clean(path):
+        msgs = cf(path)
+        assert not (msgs["FATAL"] or msgs["ERROR"] or msgs["WARN"]), (path.name, msgs)
+    for stem in ("fields", "tracks"):
+        clean(record_files(tmp_path, stem)[1][1])
+    clean(fs.finish())
+    clean(ts.finish())
+
+
 def test_field_series_writes_the_chosen_variables(tmp_path):
     from taichi_ice.config import ConfigError
     from taichi_ice.output import FieldSeries, field_names
