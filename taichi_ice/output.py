@@ -471,14 +471,16 @@ class _Series:
 
     stem = ""
 
-    def _start(self, out, attrs: dict, keep_until, writer) -> None:
+    def _start(self, out, attrs: dict, keep_until, writer, expect) -> None:
         self.writer = writer or Writer()
         self.memory: list[dict] | None = None
         self.stream = None
         if out is None:
             self.memory = []
         else:
-            self.stream = RecordStream(out, self.stem, self.layout, attrs, keep_until)
+            self.stream = RecordStream(out, self.stem, self.layout, attrs, keep_until,
+                                       expect)
+        self.written = self.count        # records handed to the writer (restart files)
 
     @property
     def count(self) -> int:
@@ -491,6 +493,7 @@ class _Series:
             self.writer.submit(lambda: stream.append(rec))
         else:
             self.memory.append(rec)
+        self.written += 1
 
     def finish(self) -> Path | None:
         """Combine the record files into ``<stem>.nc`` after the writes before it; its
@@ -523,11 +526,11 @@ class FieldSeries(_Series):
 
     def __init__(self, model, out: Path | None, attrs: dict,
                  keep_until: float | None = None, names: tuple | None = None,
-                 writer: Writer | None = None):
+                 writer: Writer | None = None, expect: int | None = None):
         self.model = model
         self.layout = FieldLayout(model, names if names is not None else field_names(model))
         self.names, self.scalars = self.layout.names, self.layout.scalars
-        self._start(out, attrs, keep_until, writer)
+        self._start(out, attrs, keep_until, writer, expect)
         self.attrs = dict(self.stream.attrs if self.stream is not None else attrs)
 
     def record(self, time: float, snap: dict[str, np.ndarray]) -> dict:
@@ -660,7 +663,7 @@ class TrackSeries(_Series):
 
     def __init__(self, model, out: Path | None, attrs: dict,
                  keep_until: float | None = None, stride: int = 1,
-                 writer: Writer | None = None):
+                 writer: Writer | None = None, expect: int | None = None):
         self.model = model
         self.stride = int(stride)
         n = model.particles.n
@@ -668,7 +671,7 @@ class TrackSeries(_Series):
         mass = model.particles.to_numpy(("mass",))["mass"][::self.stride]
         self.layout = TrackLayout(model, idents, mass)
         self.n, self.names = self.layout.n, self.layout.names
-        self._start(out, attrs, keep_until, writer)
+        self._start(out, attrs, keep_until, writer, expect)
         self.attrs = {**(self.stream.attrs if self.stream is not None else attrs),
                       "featureType": "trajectory"}
 

@@ -112,10 +112,12 @@ class RecordStream:
     keep_until : when resuming (s): the records at times up to ``keep_until`` (to within
         round-off) are kept, later ones removed; None for a new run, which removes an earlier
         run's files.
+    expect : when resuming, how many records the checkpoint says were written by then
+        (None: not known, a restart file of an earlier version); fewer stop the resume.
     """
 
     def __init__(self, out: Path, stem: str, layout: Layout, attrs: dict,
-                 keep_until: float | None = None):
+                 keep_until: float | None = None, expect: int | None = None):
         self.out, self.stem, self.layout = Path(out), stem, layout
         self.base = self.out / f"{stem}.nc"
         self.attrs = dict(attrs)
@@ -129,6 +131,13 @@ class RecordStream:
                 p.unlink()
             return
         self._reconcile(keep_until)
+        if expect is not None and self.count < expect:
+            from .checkpoint import CheckpointError
+            raise CheckpointError(
+                f"--resume {self.out}: {stem}.nc and records/ hold {self.count} of the "
+                f"{expect} records written before the checkpoint's t = {keep_until:g} s "
+                "(deleted or replaced?); they would not be written again; allowed: the "
+                "run's files as it wrote them (restore them, or start the run again)")
 
     def _reconcile(self, keep_until: float) -> None:
         """Keep the records at times up to ``keep_until``; a file that cannot be read, or

@@ -131,10 +131,6 @@ class Simulation:
             keep_until = m.time
             for stale in (out / checkpoint.DIRNAME).glob("*.tmp"):
                 stale.unlink()                  # left by a run killed while writing
-            _log(out / "run.log", f"resumed from {path.name} at step {m.steps} (t = "
-                                  f"{m.time:g} s) on {backend.current().get('arch')} "
-                                  f"{backend.current().get('fp')}, run to t = "
-                                  f"{self.cfg['time']['duration']:g} s")
         elif out is not None:
             check_run_dir(out)
             out.mkdir(parents=True, exist_ok=True)
@@ -148,12 +144,21 @@ class Simulation:
         schedule["checkpoint_every"] = o["checkpoint_interval"]
         from .records import Writer
         self.writer = Writer(background=o["background"] and out is not None)
+        counts = schedule.get("records", {}) if self.restart is not None else {}
         fields = FieldSeries(m, out, self.attrs, keep_until=keep_until,
-                             names=self.field_names, writer=self.writer)
+                             names=self.field_names, writer=self.writer,
+                             expect=counts.get("fields"))
         tracks = None
         if o["particle_interval"] > 0 and m.particles is not None:
             tracks = TrackSeries(m, out, self.attrs, keep_until=keep_until,
-                                 stride=o["particle_stride"], writer=self.writer)
+                                 stride=o["particle_stride"], writer=self.writer,
+                                 expect=counts.get("tracks"))
+        self._series = (fields, tracks)
+        if self.restart is not None:            # (after the output checked out)
+            _log(out / "run.log", f"resumed from {self.restart[0].name} at step {m.steps} "
+                                  f"(t = {m.time:g} s) on {backend.current().get('arch')} "
+                                  f"{backend.current().get('fp')}, run to t = "
+                                  f"{self.cfg['time']['duration']:g} s")
         elif out is not None and self.restart is None:
             from .records import record_files
             (out / "tracks.nc").unlink(missing_ok=True)       # an earlier run's
@@ -359,6 +364,9 @@ class Simulation:
             raise SimulationError(f"step {m.steps} (t = {m.time:g} s): non-finite grid "
                                   f"velocity{self._kept()}")
         state = dict(schedule, wall_seconds=schedule["wall_seconds"] + _time.perf_counter() - t0)
+        fields, tracks = self._series           # the records up to here, for --resume
+        state["records"] = {"fields": fields.written,
+                            "tracks": tracks.written if tracks is not None else 0}
         self.last_checkpoint = checkpoint.write(self.out, m, state, self.series, self.attrs,
                                                 writer=self.writer)
 

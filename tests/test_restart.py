@@ -133,6 +133,24 @@ def test_resume_refuses_physics_changes(full, tmp_path):
     assert r.returncode == 2 and "not a taichi_ice run directory" in r.stderr
 
 
+@pytest.mark.parametrize("lost", ["fields.nc", "tracks.nc"])
+def test_resume_refuses_when_records_before_the_checkpoint_are_gone(full, tmp_path, lost):
+    """A combined file deleted after the run: resuming would start it again at the
+    checkpoint's time, silently without the records before it; it stops with one line
+    and touches nothing."""
+    import shutil
+    run = tmp_path / "run"
+    shutil.copytree(full, run)
+    (run / lost).unlink()
+    before = sorted(p.name for p in run.rglob("*"))
+    r = cli("run", "--resume", str(run), "--quiet", "--set", f"time.duration={2 * T}",
+            cwd=tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    line = r.stderr.strip()
+    assert len(line.splitlines()) == 1 and "hold 0 of the 5 records" in line, line
+    assert sorted(p.name for p in run.rglob("*")) == before
+
+
 def test_killed_run_resumes_to_the_same_state(full, tmp_path):
     """SIGKILL once the first checkpoint is there: the files left are readable, and
     --resume ends in the uninterrupted run's state."""
