@@ -352,7 +352,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "(tiles on cpu, atomic on GPUs)"),
         "check_interval": Key(int, 10, "steps", lo=0, hi=100000,
                               doc="check the particles for NaN and for moves of more than "
-                                  "solver.cfl_max cells every so many steps (0 = never)"),
+                                  "solver.cfl_max cells every so many steps, and at each of "
+                                  "the first so many (0 = never)"),
         "cfl_max": Key(float, 0.5, "cells", lo=0.0, hi=10.0, open_lo=True,
                        doc="largest particle move per step, in cells, before the run stops"),
         "deterministic": Key(bool, False, doc="bit-identical results across runs and "

@@ -23,6 +23,7 @@ records together.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 from pathlib import Path
@@ -71,9 +72,23 @@ def write_new(path: Path, fill, fsync: bool = False) -> None:
             with open(tmp, "rb") as fh:
                 os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except RuntimeError as exc:       # netCDF4's word for a failed write: "NetCDF: HDF error"
+        tmp.unlink(missing_ok=True)
+        raise OSError(errno.EIO, f"writing {path.name} failed ({exc}; {_space(path)})") \
+            from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _space(path: Path) -> str:
+    """What the disk of ``path`` has left, for an error message."""
+    import shutil
+    try:
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        return "the disk's free space is unknown"
+    return "the disk is full" if free < (1 << 20) else f"{free / 1e6:.0f} MB free on the disk"
 
 
 class Layout:

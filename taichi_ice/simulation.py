@@ -171,6 +171,7 @@ class Simulation:
             bar = tqdm(total=self.n_steps, initial=min(m.steps, self.n_steps), unit="step",
                        leave=False, dynamic_ncols=True, desc=self.cfg["case"]["name"])
         eps = 1e-6 * m.dt
+        first = m.steps
         try:
             if self.restart is None:
                 fields.append(0.0, {**grid_snapshot(m), **solver_record(m)})
@@ -190,8 +191,8 @@ class Simulation:
                     self._progress(bar)
                 last = m.steps == self.n_steps
                 check = self.cfg["solver"]["check_interval"]
-                if check and (m.steps % check == 0 or last):
-                    self._guard()
+                if check and (m.steps % check == 0 or last or m.steps - first <= check):
+                    self._guard()               # (every step at first: a too long dt)
                 if self._due(schedule, "next_out", self.interval) or last:
                     snap = grid_snapshot(m)
                     self._check_finite(snap)

@@ -57,9 +57,10 @@ def test_cli_refuses_a_foreign_out_dir_and_reruns_into_its_own(cpu_arch, tmp_pat
 
 def test_particle_moving_too_far_stops_the_run(cpu_arch, tmp_path):
     """A time step far too long for the drift: exit 3, one line naming step, time,
-    particle, location and the key to change."""
-    args = [a for s in SMALL + ["time.dt=600", "wind.speed=30", "solver.check_interval=1"]
-            for a in ("--set", s)]
+    particle, location and the key to change -- at step 1 with the default
+    solver.check_interval of 10 too (the first check_interval steps are all checked: by
+    step 10 the ice may have stopped and the guard would see nothing)."""
+    args = [a for s in SMALL + ["time.dt=600", "wind.speed=30"] for a in ("--set", s)]
     r = _run("--out", str(tmp_path / "run"), *args)
     assert r.returncode == 3, r.stderr
     line = r.stderr.strip()

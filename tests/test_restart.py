@@ -298,3 +298,28 @@ def test_damaged_newest_checkpoint_falls_back(full, tmp_path):
     assert "\n" not in msg and "restart_000000200.nc" in msg and "restart_000000150.nc" in msg
     r = cli("run", "--resume", str(run), cwd=tmp_path)
     assert r.returncode == 2 and "no checkpoint" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_write_that_fails_stops_with_one_line_and_keeps_what_was_written(tmp_path):
+    """A file-size limit (as a full disk: the write fails inside HDF5, which netCDF4
+    reports as a RuntimeError) stops the run with one line and exit 3; the records and
+    the restart file written before it stay whole, and no temporary is left."""
+    import resource
+    out = tmp_path / "full"
+    sets = [a for s in SETTINGS + FIXED_SOLVE for a in ("--set", s)]
+    cmd, env = command("run", str(CASE), "--out", str(out), "--quiet", *sets)
+
+    def limit():                  # writes past 400 kB fail with EFBIG instead of a signal
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (400_000, 400_000))
+    r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=600, preexec_fn=limit)
+    assert r.returncode == 3, r.stderr
+    line = r.stderr.strip()
+    assert len(line.splitlines()) == 1 and "Traceback" not in line, line
+    assert "cannot write the run's files" in line and "failed" in line, line
+    assert not list(out.rglob("*.tmp"))
+    import taichi_ice
+    with taichi_ice.open_run(out, decode_times=False) as res:
+        assert res.fields.sizes["time"] >= 1
+        assert np.isfinite(res.fields["thickness"].values).all()
