@@ -159,6 +159,10 @@ def _resume(args, progress: bool) -> int:
         sim = Simulation.resume(run_dir, args.overrides, progress=progress, found=found)
     except (ConfigError, CheckpointError) as exc:
         return _fail(str(exc))
+    except Exception as exc:  # noqa: BLE001 -- whatever the restart file holds: one line
+        msg = " ".join(str(exc).split())[:300]
+        return _fail(f"--resume {run_dir}: cannot continue from {found[0].name} "
+                     f"({type(exc).__name__}: {msg})")
     return _finish(sim, run_dir)
 
 

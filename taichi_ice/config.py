@@ -700,19 +700,9 @@ def grid_shape(cfg: dict) -> tuple[int, int]:
 
 
 def to_toml(cfg: dict) -> str:
-    """The resolved configuration as TOML text (stored in the output files)."""
-    lines = []
-    for section, table in cfg.items():
-        lines.append(f"[{section}]")
-        for name, value in table.items():
-            if value is None:                     # an optional key left out
-                continue
-            if isinstance(value, bool):
-                text = "true" if value else "false"
-            elif isinstance(value, str):
-                text = '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-            else:
-                text = repr(value)
-            lines.append(f"{name} = {text}")
-        lines.append("")
-    return "\n".join(lines)
+    """The resolved configuration as TOML text (stored in the output files), written by
+    tomli-w: every string escaped as TOML wants it (a new line, a control character),
+    so that ``--resume`` and ``render`` read it back."""
+    import tomli_w
+    return tomli_w.dumps({section: {k: v for k, v in table.items() if v is not None}
+                          for section, table in cfg.items()})

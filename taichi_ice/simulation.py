@@ -104,7 +104,14 @@ class Simulation:
                 raise ConfigError(f"--set {section}.{name}: cannot change on --resume (the "
                                   "saved state depends on it); allowed: " + ", ".join(
                                       f"{a}.{b}" for a, b in checkpoint.RESUME_KEYS))
-        cfg = load_case(tomllib.loads(head["configuration"]), overrides)
+        try:
+            stored = tomllib.loads(head["configuration"])
+        except tomllib.TOMLDecodeError as exc:   # (written by an earlier version)
+            raise checkpoint.CheckpointError(
+                f"--resume {run_dir}: {path.name}: its stored configuration is not valid "
+                f"TOML ({exc}); allowed: a restart file whose case text reads back (start "
+                "the run again)") from None
+        cfg = load_case(stored, overrides)
         t = head["scalars"]["model"]["time"]
         if cfg["time"]["duration"] < t * (1.0 - 1e-12):
             raise ConfigError(f"--set time.duration={cfg['time']['duration']:g}: the "

@@ -69,6 +69,27 @@ def test_particle_moving_too_far_stops_the_run(cpu_arch, tmp_path):
     assert "solver.cfl_max" in line and "x = " in line
 
 
+def test_a_description_with_new_lines_and_control_characters_resumes_and_renders(tmp_path):
+    """The stored configuration is TOML written by tomli-w, so a case.description with a
+    new line and a BEL reads back: --resume and render work (issue 18, fault 1)."""
+    out = tmp_path / "run"
+    args = [a for s in SMALL + ['case.description="two\\nlines and a \\u0007"']
+            for a in ("--set", s)]
+    r = _run("--out", str(out), *args)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, "-m", "taichi_ice", "run", "--resume", str(out),
+                        "--quiet", "--set", "time.duration=2700"], capture_output=True,
+                       text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    import xarray as xr
+    with xr.open_dataset(out / "fields.nc") as ds:
+        assert ds.attrs["comment"] == "two\nlines and a \u0007"
+        assert float(ds["time"][-1]) == 2700.0
+    r = subprocess.run([sys.executable, "-m", "taichi_ice", "render", str(out)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+
+
 def test_progress_bar_shows_time_and_rate(cpu_arch, capsys):
     from taichi_ice.config import load_case
     from taichi_ice.simulation import Simulation
