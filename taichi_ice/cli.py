@@ -137,7 +137,7 @@ def _cmd_run(args) -> int:
 def _resume(args, progress: bool) -> int:
     from . import backend
     from .checkpoint import CheckpointError, latest
-    from .simulation import RUN_MARKER, Simulation
+    from .simulation import RUN_MARKER, DirectoryLock, Simulation
     run_dir = Path(args.resume)
     if args.case is not None or args.out is not None:
         return _fail("--resume RUN_DIR continues that run in place; allowed: no case file "
@@ -147,6 +147,11 @@ def _resume(args, progress: bool) -> int:
                      "continues; allowed: leave it out with --resume")
     if not (run_dir / RUN_MARKER).is_file():
         return _fail(f"--resume {run_dir}: not a taichi_ice run directory (no {RUN_MARKER})")
+    try:
+        with DirectoryLock(run_dir):        # a run going there: say so first
+            pass
+    except ConfigError as exc:
+        return _fail(f"--resume {exc}")
     try:
         found = latest(run_dir)
     except CheckpointError as exc:
@@ -173,7 +178,7 @@ def _finish(sim, out: Path) -> int:
         sim.run()
     except SimulationError as exc:
         return _fail(str(exc), EXIT_RUNTIME)
-    except CheckpointError as exc:
+    except (CheckpointError, ConfigError) as exc:     # (ConfigError: --out in use)
         return _fail(str(exc))
     except OSError as exc:              # disk full, directory removed under the run
         return _fail(f"{out}: cannot write the run's files ({exc.strerror or exc}); the "

@@ -33,11 +33,13 @@ def materialised(inputs: dict | None, out):
             raise ConfigError(f"inputs: {key!r} is a {type(ds).__name__}; allowed: an "
                               "xarray.Dataset")
     holder = None
+    lock = contextlib.nullcontext()
     if out is not None:
         from . import __version__
-        from .simulation import RUN_MARKER, check_run_dir
+        from .simulation import RUN_MARKER, DirectoryLock, check_run_dir
         check_run_dir(out)                    # nothing written into a directory refused
-        Path(out).mkdir(parents=True, exist_ok=True)
+        lock = DirectoryLock(out)
+        lock.__enter__()                      # (held on by the run itself)
         (Path(out) / RUN_MARKER).write_text(f"taichi_ice {__version__}\n")
         folder = Path(out) / "inputs"
     else:
@@ -52,6 +54,7 @@ def materialised(inputs: dict | None, out):
             paths[key] = str(path.resolve())
         yield paths
     finally:
+        lock.__exit__(None, None, None)
         if holder is not None:
             holder.cleanup()
 

@@ -8,6 +8,7 @@ summary.
 from __future__ import annotations
 
 import math
+import os
 import time as _time
 from pathlib import Path
 
@@ -27,6 +28,62 @@ class SimulationError(RuntimeError):
 
 
 RUN_MARKER = ".taichi_ice_run"      # marks a run directory: --out may overwrite only these
+LOCK = ".taichi_ice_lock"           # held (flock) by the run writing the directory
+
+
+class DirectoryLock:
+    """An advisory lock on a run directory (``flock`` on :data:`LOCK` in it), held by
+    the one run that writes there: a second run -- into the same ``--out``, or a
+    ``--resume`` of it -- is refused with one line naming the holder, before it touches
+    anything.  The system drops the lock when its process ends, however it ends (SIGKILL
+    included), so a stale file holds nothing.  Taken again by the same process, it
+    counts (:func:`taichi_ice.run` holds it while it writes in-memory inputs)."""
+
+    _held: dict = {}                # resolved directory -> [fd, count]
+
+    def __init__(self, out: Path):
+        self.out = Path(out)
+        self.key = None
+
+    def __enter__(self):
+        import datetime as _dt
+        import socket
+        try:
+            import fcntl
+        except ImportError:         # (no flock: Windows) -- no lock
+            return self
+        from .config import ConfigError
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.key = str(self.out.resolve())
+        if self.key in self._held:
+            self._held[self.key][1] += 1
+            return self
+        fd = os.open(self.out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 200).decode(errors="replace").strip() or "another run"
+            os.close(fd)
+            self.key = None
+            raise ConfigError(f"{self.out}: in use by {holder}; allowed: a run directory "
+                              "no other run is writing (wait for it to end, or choose "
+                              "another --out)") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"the run of pid {os.getpid()} on {socket.gethostname()}, started "
+                     f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%dT%H:%M:%SZ}\n".encode())
+        self._held[self.key] = [fd, 1]
+        return self
+
+    def __exit__(self, *exc):
+        if self.key is None:
+            return
+        entry = self._held[self.key]
+        entry[1] -= 1
+        if entry[1] == 0:
+            import fcntl
+            del self._held[self.key]
+            fcntl.flock(entry[0], fcntl.LOCK_UN)
+            os.close(entry[0])
 
 
 def check_run_dir(out: str | Path) -> None:
@@ -45,7 +102,7 @@ def check_own_dir(out: str | Path, marker: str, what: str, legacy: tuple = ()) -
         return
     if not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a directory")
-    if (out / marker).is_file() or not any(out.iterdir()):
+    if (out / marker).is_file() or not any(p.name != LOCK for p in out.iterdir()):
         return
     if legacy and all((out / name).is_file() for name in legacy):
         return
@@ -120,7 +177,16 @@ class Simulation:
 
     def run(self) -> RunResult:
         """Run to the end; returns its output (:class:`taichi_ice.result.RunResult`): the
-        run directory's files, opened lazily, or the same datasets in memory."""
+        run directory's files, opened lazily, or the same datasets in memory.  The run
+        holds its directory (:class:`DirectoryLock`) while it writes."""
+        if self.out is None:
+            return self._run()
+        if self.restart is None:
+            check_run_dir(self.out)             # before the lock: nothing made in a refused one
+        with DirectoryLock(self.out):
+            return self._run()
+
+    def _run(self) -> RunResult:
         m, out = self.model, self.out
         o = self.cfg["output"]
         schedule = {"next_out": self.interval, "next_series": 0.0,

@@ -112,3 +112,39 @@ def test_case_and_forcing_files_are_data():
             for n, line in enumerate(path.read_text().splitlines(), 1)
             if pattern.search(line.split("#", 1)[0])]
     assert not hits, hits
+
+
+def test_a_run_holds_its_directory(tmp_path):
+    """While a run writes its directory, a second run into it and a --resume of it are
+    refused with one line naming the holder, and touch nothing; the first run ends as if
+    alone (issue 18, fault 4)."""
+    import time
+    out = tmp_path / "run"
+    args = [a for s in SMALL + ["time.duration=36000", "output.interval=3600"]
+            for a in ("--set", s)]
+    first = subprocess.Popen([sys.executable, "-m", "taichi_ice", "run",
+                              str(ROOT / "cases" / "ridging.toml"), "--out", str(out),
+                              "--quiet", *args], cwd=ROOT, stderr=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (out / "records").is_dir() and time.time() < deadline:
+        assert first.poll() is None, first.stderr.read()
+        time.sleep(0.05)
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    second = _run("--out", str(out), *args)
+    again = subprocess.run([sys.executable, "-m", "taichi_ice", "run", "--resume", str(out)],
+                           capture_output=True, text=True, cwd=ROOT)
+    busy = first.poll() is None
+    assert first.wait(timeout=300) == 0, first.stderr.read()
+    assert busy, "the first run ended before the others tried"
+    for r in (second, again):
+        line = r.stderr.strip()
+        assert r.returncode == 2 and len(line.splitlines()) == 1, line
+        assert f"in use by the run of pid {first.pid} on " in line, line
+    for p, t in stamps.items():               # the others touched nothing (the first did)
+        assert not p.exists() or p.stat().st_mtime_ns >= t
+    import xarray as xr
+    with xr.open_dataset(out / "fields.nc", decode_times=False) as ds:
+        assert ds.sizes["time"] == 11 and float(ds["time"][-1]) == 36000.0
+    # free again once the first has ended
+    assert _run("--out", str(out), *args[:-4]).returncode == 0
