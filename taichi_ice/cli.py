@@ -123,6 +123,13 @@ def _cmd_run(args) -> int:
         check_run_dir(out)
     except ConfigError as exc:
         return _fail(str(exc))
+    try:                                # a bad --out is a bad input: exit 2, before the run
+        out.mkdir(parents=True, exist_ok=True)
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise PermissionError(13, "Permission denied")
+    except OSError as exc:
+        return _fail(f"--out {out}: cannot create or write it ({exc.strerror or exc}); "
+                     "allowed: a directory this user can write")
     try:
         backend.init(args.arch, args.fp, threads=args.threads)
     except BackendError as exc:

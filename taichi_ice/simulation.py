@@ -171,6 +171,11 @@ class Simulation:
         cfg = load_case(stored, overrides)
         t = head["scalars"]["model"]["time"]
         if cfg["time"]["duration"] < t * (1.0 - 1e-12):
+            if ("time", "duration") not in {(a, b) for a, b, _ in items}:
+                raise ConfigError(f"--resume {run_dir}: the run is finished (its last "
+                                  f"step ended at t = {t:g} s, past time.duration = "
+                                  f"{cfg['time']['duration']:g} s); allowed: --set "
+                                  f"time.duration=... above {t:g} to extend it")
             raise ConfigError(f"--set time.duration={cfg['time']['duration']:g}: the "
                               f"checkpoint is at t = {t:g} s; allowed: a duration >= {t:g} s")
         return cls(cfg, run_dir, progress, restart=(path, head))

@@ -148,3 +148,26 @@ def test_a_run_holds_its_directory(tmp_path):
         assert ds.sizes["time"] == 11 and float(ds["time"][-1]) == 36000.0
     # free again once the first has ended
     assert _run("--out", str(out), *args[:-4]).returncode == 0
+
+
+def test_an_out_that_cannot_be_made_is_a_bad_input(tmp_path):
+    """--out under a file: exit 2 and one line, no checkpoint named (issue 18, 7)."""
+    (tmp_path / "file").write_text("x")
+    args = [a for s in SMALL for a in ("--set", s)]
+    r = _run("--out", str(tmp_path / "file" / "run"), *args)
+    line = r.stderr.strip()
+    assert r.returncode == 2 and len(line.splitlines()) == 1, line
+    assert "cannot create or write it" in line and "checkpoint" not in line, line
+
+
+def test_resuming_a_finished_run_without_an_extension_says_so(tmp_path):
+    """A finished run whose last step ended past time.duration, resumed with no --set:
+    one line that says it is finished, not a --set the user never gave (issue 18, 7)."""
+    out = tmp_path / "run"
+    args = [a for s in SMALL + ["time.duration=1000"] for a in ("--set", s)]   # 112 x 9 s
+    assert _run("--out", str(out), *args).returncode == 0
+    r = subprocess.run([sys.executable, "-m", "taichi_ice", "run", "--resume", str(out)],
+                       capture_output=True, text=True, cwd=ROOT)
+    line = r.stderr.strip()
+    assert r.returncode == 2 and len(line.splitlines()) == 1, line
+    assert "the run is finished" in line and "--set time.duration=1000" not in line, line
