@@ -124,8 +124,12 @@ def _cmd_run(args) -> int:
     except ConfigError as exc:
         return _fail(str(exc))
     try:                                # a bad --out is a bad input: exit 2, before the run
-        out.mkdir(parents=True, exist_ok=True)
-        if not os.access(out, os.W_OK | os.X_OK):
+        near = out.absolute()               # (nothing made yet: the run makes it)
+        while not near.exists():
+            near = near.parent
+        if not near.is_dir():
+            raise NotADirectoryError(20, f"{near} is not a directory")
+        if not os.access(near, os.W_OK | os.X_OK):
             raise PermissionError(13, "Permission denied")
     except OSError as exc:
         return _fail(f"--out {out}: cannot create or write it ({exc.strerror or exc}); "
