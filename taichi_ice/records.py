@@ -51,6 +51,19 @@ def record_files(out: Path, stem: str) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
+def series_sources(out: Path, stem: str, dim: str) -> list[tuple[Path, range]]:
+    """(file, record indices in it) of the series ``stem`` of a run directory, in order:
+    the combined ``<stem>.nc`` (if any), then the record files after it (record dimension
+    ``dim``); record files the combined file already holds are left out."""
+    base = Path(out) / f"{stem}.nc"
+    found, n_base = [], 0
+    if base.is_file():
+        with _open(base) as nc:
+            n_base = len(nc.dimensions[dim]) if dim in nc.dimensions else 0
+        found.append((base, range(n_base)))
+    return found + [(p, range(1)) for i, p in record_files(out, stem) if i >= n_base]
+
+
 def _open(path: Path, mode: str = "r"):
     import netCDF4
     nc = netCDF4.Dataset(path, mode)
@@ -215,17 +228,7 @@ class RecordStream:
 
     def sources(self) -> list[tuple[Path, range]]:
         """(file, record indices in it) of the whole series, in order."""
-        out = []
-        n_base = 0
-        if self.base.is_file():
-            with _open(self.base) as nc:
-                n_base = len(nc.dimensions[self.layout.dim])
-            out.append((self.base, range(n_base)))
-        out += [(p, range(1)) for i, p in record_files(self.out, self.stem) if i >= n_base]
-        return out
-
-    def paths(self) -> list[Path]:
-        return [p for p, _ in self.sources()]
+        return series_sources(self.out, self.stem, self.layout.dim)
 
     def combine(self) -> Path:
         """Make ``<stem>.nc`` of the base and the record files (streamed a record at a

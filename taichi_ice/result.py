@@ -15,7 +15,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from .records import record_files
+from .records import series_sources
 
 
 @dataclass
@@ -82,16 +82,8 @@ def _open_series(paths: list[Path], dim: str, **kw) -> xr.Dataset:
 def stream_paths(run_dir: Path, stem: str) -> list[Path]:
     """The files of the time series ``stem`` of a run directory, in order: the combined
     ``<stem>.nc`` (if any) and the record files after it."""
-    base = Path(run_dir) / f"{stem}.nc"
-    paths, n_base = [], 0
-    if base.is_file():
-        import netCDF4
-        with netCDF4.Dataset(base) as nc:
-            dim = "obs" if stem == "tracks" else "time"
-            n_base = len(nc.dimensions[dim]) if dim in nc.dimensions else 0
-        paths.append(base)
-    paths += [p for i, p in record_files(run_dir, stem) if i >= n_base]
-    return paths
+    dim = "obs" if stem == "tracks" else "time"
+    return [p for p, _ in series_sources(run_dir, stem, dim)]
 
 
 def open_fields(run_dir: Path, **kw) -> xr.Dataset:
