@@ -272,13 +272,34 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _warning_lines(caught) -> list[str]:
+    """One line per distinct warning: ``taichi-ice: warning: <Category>: <message>``."""
+    out = []
+    for w in caught:
+        text = " ".join(str(w.message).split())
+        line = f"taichi-ice: warning: {w.category.__name__}: {text}"
+        if line not in out:
+            out.append(line)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run a command.  Python warnings (a NumPy overflow on an absurd input, say) are held
+    back: after a failure the one-line error is all that is printed, after a success each
+    distinct warning is one line on stderr, without the source excerpt Python adds."""
+    import warnings
     args = _parser().parse_args(argv)
-    try:
-        return {"run": _cmd_run, "render": _cmd_render,
-                "ensemble": _cmd_ensemble}[args.command](args)
-    except KeyboardInterrupt:
-        return _fail("interrupted", 130)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            code = {"run": _cmd_run, "render": _cmd_render,
+                    "ensemble": _cmd_ensemble}[args.command](args)
+        except KeyboardInterrupt:
+            code = _fail("interrupted", 130)
+    if code == 0:
+        for line in _warning_lines(caught):
+            print(line, file=sys.stderr)
+    return code
 
 
 def entry() -> None:

@@ -181,3 +181,26 @@ def test_vulkan_and_f32_match_cpu_f64(tmp_path):
                         ("u", speed), ("v", speed)):
         diff = float(np.abs(a[name] - b[name]).max())
         assert diff <= 2e-5 * scale, ("vulkan-f32 vs cpu-f32", name, diff, scale)
+
+
+@pytest.mark.parametrize("code", [0, 2, 3])
+def test_warnings_are_held_back_behind_the_one_line(code, capsys, monkeypatch):
+    """Issue 18, fault 7: a NumPy RuntimeWarning printed before the one-line error.  A
+    failed command prints its error line only; a successful one each distinct warning as
+    one line (no source excerpt)."""
+    import numpy as np
+
+    from taichi_ice import cli
+
+    def command(args):
+        for _ in range(3):                       # the same warning thrice: one line
+            np.sum(np.array([1e308, 1e308]))     # RuntimeWarning: overflow
+        return cli._fail("something was wrong", code) if code else 0
+
+    monkeypatch.setattr(cli, "_cmd_render", command)
+    assert cli.main(["render", "somewhere"]) == code
+    err = capsys.readouterr().err.splitlines()
+    if code:
+        assert err == ["taichi-ice: error: something was wrong"]
+    else:
+        assert err == ["taichi-ice: warning: RuntimeWarning: overflow encountered in reduce"]
