@@ -364,6 +364,13 @@ def _open(path, key):
         raise _fail(path, key, "file not found")
     if not p.is_file():
         raise _fail(path, key, "not a file")
+    from .netcdf3 import truncation
+    try:
+        cut = truncation(p)
+    except OSError as e:
+        raise _fail(path, key, f"cannot read ({e.strerror or e})") from None
+    if cut:                  # a classic file's missing end would read as zeros
+        raise _fail(path, key, cut)
     try:
         return xr.open_dataset(p, decode_times=False, decode_timedelta=False)
     except Exception as e:  # xarray/netCDF4/h5py raise many kinds for a bad file
