@@ -118,6 +118,20 @@ def test_a_cut_classic_wind_file_is_a_one_line_error(tmp_path, fmt):
         read_vector_netcdf(cut, "wind.file", "wind", None, 3600.0, "xy")
 
 
+@pytest.mark.parametrize("fmt", ["NETCDF4", "NETCDF4_CLASSIC"])
+def test_a_cut_hdf5_file_fails_in_its_library(tmp_path, fmt):
+    """HDF5 keeps the file's end address in its superblock: every cut fails to open,
+    and the reader turns that into its one line."""
+    whole = _wind(tmp_path / "w.nc", fmt)
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.nc"
+    for k in range(1, len(data) - 8, max(1, len(data) // 60)):
+        cut.write_bytes(data[:-k])
+        with pytest.raises(ConfigError, match=r"cut\.nc \(wind\.file\): cannot read as "
+                                              "NetCDF"):
+            read_vector_netcdf(cut, "wind.file", "wind", None, 3600.0, "xy")
+
+
 def test_the_cli_refuses_a_cut_wind_file(tmp_path):
     whole = _wind(tmp_path / "w.nc", "NETCDF3_CLASSIC")
     cut = tmp_path / "cut.nc"
