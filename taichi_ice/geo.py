@@ -71,9 +71,15 @@ def read_bathymetry(path: str, key: str = "ocean.bathymetry"):
     """(lon, lat, depth) of a NetCDF bathymetry: depth in metres, positive down, on
     (lat, lon); NaN, fill values or depth <= 0 are land.  Returns depth as (nlon, nlat)."""
     import xarray as xr
+    from .netcdf3 import truncation
     where = f"{path} ({key})"
     try:
+        cut = truncation(path)
+        if cut:              # a classic file's missing end would read as zeros: land
+            raise ConfigError(f"{where}: {cut}")
         ds = xr.open_dataset(path)
+    except ConfigError:
+        raise
     except Exception as exc:  # noqa: BLE001 -- any reader failure is a bad file
         raise ConfigError(f"{where}: not a readable NetCDF file ({type(exc).__name__})") from None
     with ds:

@@ -146,3 +146,22 @@ def test_the_cli_refuses_a_cut_wind_file(tmp_path):
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "cut off" in r.stderr and "wind.file" in r.stderr
     assert not out.exists()
+
+
+def test_a_cut_classic_bathymetry_is_refused(tmp_path):
+    from taichi_ice.geo import read_bathymetry
+    p = tmp_path / "depth.nc"
+    with netCDF4.Dataset(p, "w", format="NETCDF3_CLASSIC") as nc:
+        for name, n, units in (("lat", 30, "degrees_north"), ("lon", 40, "degrees_east")):
+            nc.createDimension(name, n)
+            var = nc.createVariable(name, "f8", (name,))
+            var.units = units
+            var[:] = np.arange(n) * 0.1
+        var = nc.createVariable("depth", "f4", ("lat", "lon"))
+        var.units = "m"
+        var[:] = np.full((30, 40), 20.0)
+    lon, lat, depth = read_bathymetry(p)
+    assert depth.shape == (40, 30) and np.all(depth == 20.0)
+    p.write_bytes(p.read_bytes()[:-1000])
+    with pytest.raises(ConfigError, match=r"depth\.nc \(ocean\.bathymetry\): cut off"):
+        read_bathymetry(p)
