@@ -12,10 +12,19 @@ coverage of the run and of the model grid), and a bad file raises
 :class:`taichi_ice.config.ConfigError` with one line naming the file, the case key and
 what is allowed.  Times are float seconds since the run start; vectors point where the
 air or water moves to (u east/x, v north/y), in m/s.
+
+Units are those of UDUNITS-2 (through cf-units): a speed in ``km/h`` or ``cm s-1``, axes
+in ``km``, times in ``milliseconds since ...`` are converted with UDUNITS' own factor.  A
+few spellings keep the meaning they had before UDUNITS was used (``ms-1`` is m/s, not
+per millisecond; ``fraction`` and ``""`` are concentrations; the degree spellings of
+longitude and latitude).  CF times are decoded by cftime in the file's own calendar; a
+calendar other than the real one (``noleap``, ``360_day``, ...) is put on the run's
+clock by its date labels (:func:`read_vector_netcdf`).
 """
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import re
 from bisect import bisect_right
@@ -31,24 +40,39 @@ __all__ = ["SeriesForcing", "GriddedForcing", "read_wind_csv", "read_vector_netc
 
 TIME_TOL = 1e-6          # s: slack when checking that forcing covers [0, duration]
 GRID_TOL = 1e-9          # relative slack when checking that a grid covers a point
-KNOT = 0.514444          # m/s
+KNOT = 1852.0 / 3600.0   # m/s: the international knot, as in UDUNITS
+# |u|, |v| a file may give at a node the model uses (m/s): the ranges of wind.speed and
+# current.speed; beyond them a value is a unit or fill-value mistake, not weather
+SPEED_LIMIT = {"wind": 100.0, "current": 10.0}
+THICKNESS_LIMIT = 100.0  # m: the range of ice.thickness
 
+# The unit tables: spellings read as they always were, matched case-insensitively and
+# before UDUNITS (which reads "ms-1" as per millisecond, is case-sensitive and knows no
+# "mins" or "hrs"); UDUNITS converts any other unit of the quantity.
 _SPEED_UNITS = {"m/s": 1.0, "m s-1": 1.0, "m s**-1": 1.0, "m.s-1": 1.0, "m s^-1": 1.0,
                 "ms-1": 1.0, "meter second-1": 1.0, "meters second-1": 1.0,
                 "metre second-1": 1.0, "metres second-1": 1.0, "meter/second": 1.0,
                 "knot": KNOT, "knots": KNOT, "kt": KNOT, "kts": KNOT}
-_SPEED_ALLOWED = "m/s, m s-1, m s**-1, m.s-1, meter second-1 or knots/kt"
+_SPEED_ALLOWED = "any UDUNITS speed (m/s, m s-1, km/h, cm s-1, knots, ...)"
+_LENGTH_ALLOWED = "any UDUNITS length (m, km, ...)"
+_TIME_ALLOWED = ("seconds since the run start or CF '<unit> since <date>', the unit any "
+                 "UDUNITS time of fixed length (ms, s, minutes, hours, days, ...; not months "
+                 "or years, whose length depends on the calendar)")
 _DEG_UNITS = {"degree", "degrees", "deg"}
-_METRE_UNITS = {"m", "metre", "metres", "meter", "meters"}
-_LON_UNITS = {"degrees_east", "degree_east", "degrees_e", "degree_e", "degreese", "degreee",
-              "degrees", "degree", "deg"}
-_LAT_UNITS = {"degrees_north", "degree_north", "degrees_n", "degree_n", "degreesn",
-              "degreen", "degrees", "degree", "deg"}
+_METRE_UNITS = {"m": 1.0, "metre": 1.0, "metres": 1.0, "meter": 1.0, "meters": 1.0}
+_LON_UNITS = dict.fromkeys(("degrees_east", "degree_east", "degrees_e", "degree_e",
+                           "degreese", "degreee", "degrees", "degree", "deg"), 1.0)
+_LAT_UNITS = dict.fromkeys(("degrees_north", "degree_north", "degrees_n", "degree_n",
+                           "degreesn", "degreen", "degrees", "degree", "deg"), 1.0)
 _TIME_FACTORS = {"s": 1.0, "sec": 1.0, "secs": 1.0, "second": 1.0, "seconds": 1.0,
                  "min": 60.0, "mins": 60.0, "minute": 60.0, "minutes": 60.0,
                  "h": 3600.0, "hr": 3600.0, "hrs": 3600.0, "hour": 3600.0, "hours": 3600.0,
                  "d": 86400.0, "day": 86400.0, "days": 86400.0}
 _REAL_CALENDARS = {"standard", "gregorian", "proleptic_gregorian"}
+# calendars put on the run's (real) clock by their date labels
+_DATE_CALENDARS = {"julian", "noleap", "365_day", "all_leap", "366_day", "360_day"}
+_CALENDARS_ALLOWED = ("standard, gregorian, proleptic_gregorian (real time), or julian, "
+                      "noleap/365_day, all_leap/366_day, 360_day (mapped by date)")
 
 # (names, CF standard names) of the u and v components, by kind
 _VECTOR_VARS = {
@@ -98,19 +122,76 @@ def _norm_unit(unit) -> str:
     return re.sub(r"\s+", " ", str(unit)).strip().lower()
 
 
-def _check_times(path, key, times: np.ndarray, start, what: str = "time") -> None:
-    """Times must be finite and strictly increasing."""
+@functools.lru_cache(maxsize=256)
+def _udunits(units: str, target: str):
+    """The cf-units Unit of ``units`` when UDUNITS-2 can convert it to ``target``, else
+    None (unparsable, or another quantity)."""
+    import cf_units
+    try:
+        unit = cf_units.Unit(units)
+        return unit if unit.is_convertible(target) else None
+    except (ValueError, TypeError):    # cf-units: "[UT_UNKNOWN] Failed to parse unit"
+        return None
+
+
+def unit_converter(units, target: str | None, spellings: dict | None = None):
+    """A function taking float arrays in ``units`` to ``target`` units, or None.
+
+    ``spellings`` (lower-case unit -> factor to ``target``) is tried first and matched
+    case-insensitively: it keeps the meaning the readers gave those spellings before they
+    used UDUNITS (``ms-1`` is m/s).  Any other unit that UDUNITS-2 (cf-units) can convert
+    to ``target`` is converted with its factor and offset; ``target`` None allows only
+    ``spellings``.
+    """
+    factor = (spellings or {}).get(_norm_unit(units))
+    if factor is not None:
+        return lambda values: values * factor
+    if target is None:
+        return None
+    unit = _udunits(re.sub(r"\s+", " ", str(units)).strip(), target)
+    if unit is None:
+        return None
+    return lambda values: unit.convert(values, target)
+
+
+def _time_unit_seconds(word: str) -> float | None:
+    """Seconds in one time unit (``ms``, ``minutes``, ``hrs``, ...), or None for a unit
+    that is not a time, or whose length depends on the calendar: UDUNITS' month (a twelfth
+    of its 365.242 day year) and its multiples."""
+    factor = _TIME_FACTORS.get(_norm_unit(word))
+    if factor is not None:
+        return factor
+    unit = _udunits(word.strip(), "s")
+    if unit is None:
+        return None
+    seconds = float(unit.convert(1.0, "s"))
+    months = seconds / float(_udunits("month", "s").convert(1.0, "s"))
+    if months > 0.5 and abs(months - round(months)) < 1e-9 * months:
+        return None
+    return seconds
+
+
+def _check_times(path, key, times: np.ndarray, start, what: str = "time",
+                 records=None) -> None:
+    """Times must be finite and strictly increasing.
+
+    ``records`` numbers ``times`` in the file for the messages (default 0, 1, ...): the
+    records kept when some were left out.
+    """
+    number = np.arange(times.size) if records is None else np.asarray(records)
     bad = np.flatnonzero(~np.isfinite(times))
     if bad.size:
-        raise _fail(path, key, f"{what}[{bad[0]}] = {times[bad[0]]}; allowed: finite times")
+        raise _fail(path, key, f"{what}[{number[bad[0]]}] = {times[bad[0]]}; allowed: "
+                    "finite times")
     steps = np.diff(times)
     if steps.size and not (steps > 0).all():
         i = int(np.flatnonzero(steps <= 0)[0])
+        a, b = number[i], number[i + 1]
         if steps[i] == 0:
             raise _fail(path, key, f"duplicate {what} {_when(times[i], start)} "
-                        f"(records {i} and {i + 1}); allowed: strictly increasing times")
-        raise _fail(path, key, f"{what} not increasing: record {i + 1} "
-                    f"({_when(times[i + 1], start)}) comes after record {i} "
+                        f"(records {a} and {b}); allowed: strictly increasing times")
+        raise _fail(path, key, f"{what} not increasing: record {b} "
+                    f"({_when(times[i + 1], start)}) comes after record {a} "
                     f"({_when(times[i], start)}); allowed: strictly increasing times")
 
 
@@ -197,7 +278,7 @@ def _parse_header(path, key, row: list[str], lineno: int) -> tuple[dict, dict]:
         if name in cols:
             raise _fail(path, key, f"header line {lineno}: column '{name}' appears twice")
         cols[name] = i
-        units[name] = None if m.group(2) is None else _norm_unit(m.group(2))
+        units[name] = None if m.group(2) is None else re.sub(r"\s+", " ", m.group(2)).strip()
     missing = [c for c in ("time", "speed", "direction") if c not in cols]
     if missing:
         raise _fail(path, key, f"header line {lineno}: no column {', '.join(map(repr, missing))}; "
@@ -223,8 +304,9 @@ def read_wind_csv(path, key: str, start: datetime | None, duration: float) -> Se
     ----------
     path : str or Path
         CSV file with a header row naming the columns ``time``, ``speed`` and
-        ``direction`` (case-insensitive; optional unit in brackets: ``speed [m/s]`` or
-        ``[knots]``/``[kt]``, ``direction [degree]``, ``time [s]``).  Lines starting with
+        ``direction`` (case-insensitive; optional unit in brackets: ``speed [m/s]``,
+        ``[km/h]``, ``[knots]`` or any other UDUNITS speed, ``direction [degree]``,
+        ``time [s]``).  Lines starting with
         ``#`` are comments; ``# key: value`` ones fill :attr:`SeriesForcing.metadata`.
         ``time`` is ISO 8601 datetimes (naive ones take the UTC offset of ``start``) or
         numbers, seconds since the run start.  ``speed`` >= 0; ``direction`` in [0, 360]
@@ -283,16 +365,13 @@ def read_wind_csv(path, key: str, start: datetime | None, duration: float) -> Se
         raise _fail(path, key, "no data rows after the header")
 
     speed_unit, dir_unit, time_unit = units["speed"], units["direction"], units["time"]
-    if speed_unit is None:
-        factor = 1.0
-    elif speed_unit in _SPEED_UNITS:
-        factor = _SPEED_UNITS[speed_unit]
-    else:
+    to_ms = unit_converter("m/s" if speed_unit is None else speed_unit, "m/s", _SPEED_UNITS)
+    if to_ms is None:
         raise _fail(path, key, f"column 'speed' unit [{speed_unit}]; allowed: {_SPEED_ALLOWED}")
-    if dir_unit is not None and dir_unit not in _DEG_UNITS:
+    if dir_unit is not None and _norm_unit(dir_unit) not in _DEG_UNITS:
         raise _fail(path, key, f"column 'direction' unit [{dir_unit}]; allowed: degree, "
                     "degrees or deg")
-    if time_unit is not None and time_unit not in ("s", "second", "seconds"):
+    if time_unit is not None and _norm_unit(time_unit) not in ("s", "second", "seconds"):
         raise _fail(path, key, f"column 'time' unit [{time_unit}]; allowed: s (seconds since "
                     "the run start) or no unit")
 
@@ -327,7 +406,7 @@ def read_wind_csv(path, key: str, start: datetime | None, duration: float) -> Se
                     "case has no calendar start; give times as seconds since the run start "
                     "or set the start date")
 
-    times, u, v = [], [], []
+    times, speeds, directions = [], [], []
     for lineno, row in rows:
         if numeric:
             t = number(lineno, row, "time", -math.inf, math.inf,
@@ -340,13 +419,19 @@ def read_wind_csv(path, key: str, start: datetime | None, duration: float) -> Se
                 raise _fail(path, key, f"column 'time' line {lineno} = {raw!r}; allowed: an "
                             "ISO 8601 datetime like 2004-01-22T13:40 or 2004-01-22T13:40+08:00"
                             ", like the first row") from None
-        s = number(lineno, row, "speed", 0.0, math.inf, "a finite number >= 0 "
-                   f"({speed_unit or 'm/s'})") * factor
-        d = math.radians(number(lineno, row, "direction", 0.0, 360.0,
-                                "a number in [0, 360] (degrees, where the wind blows from)"))
+        speeds.append(number(lineno, row, "speed", 0.0, math.inf, "a finite number >= 0 "
+                             f"({speed_unit or 'm/s'})"))
+        directions.append(math.radians(number(lineno, row, "direction", 0.0, 360.0, "a number "
+                                              "in [0, 360] (degrees, where the wind blows from)")))
         times.append(t)
-        u.append(-s * math.sin(d) + 0.0)
-        v.append(-s * math.cos(d) + 0.0)
+    speeds = to_ms(np.array(speeds, dtype=float)).tolist()
+    fast = [k for k, s in enumerate(speeds) if not s <= SPEED_LIMIT["wind"]]
+    if fast:
+        lineno = rows[fast[0]][0]
+        raise _fail(path, key, f"column 'speed' line {lineno} = {speeds[fast[0]]:.6g} m/s; "
+                    f"allowed: at most {SPEED_LIMIT['wind']:g} m/s (the range of wind.speed)")
+    u = [-s * math.sin(d) + 0.0 for s, d in zip(speeds, directions)]
+    v = [-s * math.cos(d) + 0.0 for s, d in zip(speeds, directions)]
 
     times = np.array(times)
     _check_times(path, key, times, start)
@@ -425,15 +510,19 @@ def _axes(ds, path, key, coords: str) -> tuple[_Axis, _Axis]:
             raise _fail(path, key, f"coordinate '{name}' has dims {tuple(map(str, var.dims))}; "
                         f"needed: {need} (curvilinear grids are not supported)")
         units = var.attrs.get("units")
-        allowed = {"x": _METRE_UNITS, "y": _METRE_UNITS, "lon": _LON_UNITS,
-                   "lat": _LAT_UNITS}[w]
         unit = "m" if coords == "xy" else "deg"
-        if units is None or _norm_unit(units) not in allowed:
+        if coords == "xy":          # metres, from any UDUNITS length
+            target, spellings, hint = "m", _METRE_UNITS, _LENGTH_ALLOWED
+        elif w == "lon":            # degrees, in the spellings CF allows
+            target, spellings, hint = None, _LON_UNITS, "degrees_east"
+        else:
+            target, spellings, hint = None, _LAT_UNITS, "degrees_north"
+        convert = None if units is None else unit_converter(units, target, spellings)
+        if convert is None:
             got = "no units attribute" if units is None else f"units {str(units)!r}"
-            hint = {"x": "m", "y": "m", "lon": "degrees_east", "lat": "degrees_north"}[w]
             raise _fail(path, key, f"coordinate '{name}' has {got}; allowed: {hint}")
         try:
-            values = np.asarray(var.values, dtype=float)
+            values = convert(np.asarray(var.values, dtype=float))
         except Exception as e:  # non-numeric, or a read error in a damaged file
             raise _fail(path, key, f"cannot read coordinate '{name}' as numbers "
                         f"({_why(e)})") from None
@@ -513,8 +602,19 @@ def _layout(ds, path, key, name, xa: _Axis, ya: _Axis):
     return tdim, tvar, squeeze
 
 
-def _decode_times(path, key, tvar, start: datetime | None) -> np.ndarray:
-    """Seconds since the run start of a time coordinate (CF or plain seconds)."""
+def _decode_times(path, key, tvar, start: datetime | None) -> tuple[np.ndarray, dict]:
+    """Seconds since the run start of a time coordinate, and the records without a time.
+
+    Units ``<time unit> since <date>`` (any UDUNITS time of fixed length) are decoded by
+    cftime in the variable's ``calendar``.  The real calendars (standard, gregorian,
+    proleptic_gregorian) keep their elapsed time; the others are put on the run's clock by
+    their date labels (year, month, ..., microsecond), as CMIP users align a model
+    calendar (xarray's ``convert_calendar(..., align_on="date")``).  A record whose date
+    the real calendar lacks (360_day's Feb 30, all_leap's Feb 29 of 2001) gets time NaN
+    and is returned in the dict (record -> its date); :func:`_needed_records` decides
+    whether the run needs it.  Plain units (no ``since``) are a time since the run start.
+    Times are rounded to the microsecond (cftime's resolution), except plain seconds.
+    """
     name = tvar.name
     try:
         values = np.asarray(tvar.values, dtype=float).ravel()
@@ -522,48 +622,114 @@ def _decode_times(path, key, tvar, start: datetime | None) -> np.ndarray:
         raise _fail(path, key, f"cannot read time variable '{name}' as numbers "
                     f"({_why(e)})") from None
     units = tvar.attrs.get("units")
-    allowed = "seconds (since the run start) or CF '<seconds|minutes|hours|days> since <date>'"
     if units is None:
-        raise _fail(path, key, f"time variable '{name}' has no units attribute; allowed: {allowed}")
-    unit = _norm_unit(units)
-    word, since, _ = unit.partition(" since ")
-    word = word.strip()
-    if not since:
-        if unit in ("s", "sec", "second", "seconds"):
-            return values
-        raise _fail(path, key, f"time variable '{name}' has units {units!r}; allowed: {allowed}")
-    if word not in _TIME_FACTORS:
-        raise _fail(path, key, f"time variable '{name}' has units {units!r}; allowed: {allowed}")
+        raise _fail(path, key, f"time variable '{name}' has no units attribute; allowed: "
+                    f"{_TIME_ALLOWED}")
+    m = re.match(r"^\s*(.*?)\s+since\s+(.*?)\s*$", str(units), re.IGNORECASE)
+    word, ref_text = (m.group(1), m.group(2)) if m else (str(units), None)
+    seconds = _time_unit_seconds(word)
+    if seconds is None:
+        raise _fail(path, key, f"time variable '{name}' has units {units!r}; allowed: "
+                    f"{_TIME_ALLOWED}")
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise _fail(path, key, f"time[{bad[0]}] = {values[bad[0]]}; allowed: finite times")
+    if seconds == 1.0 and ref_text is None:
+        return values, {}
+    micro = seconds * 1e6          # integral for ms and longer units: no rounding error
+    micro = round(micro) if abs(micro - round(micro)) < 1e-9 * micro else micro
+    offsets = np.rint(values * micro)
+    far = np.flatnonzero(np.abs(offsets) > 1e5 * 365.25 * 86400e6)   # int64 holds 292000 y
+    if far.size:
+        raise _fail(path, key, f"time[{far[0]}] = {values[far[0]]:g} {word}; allowed: times "
+                    "within 100000 years of the reference date or run start")
+    offsets = offsets.astype(np.int64)
+    if ref_text is None:
+        return offsets / 1e6, {}
     if start is None:
         raise _fail(path, key, f"times are calendar dates (units {units!r}) but the case has no "
                     "calendar start; set the start date or give time in seconds since the run "
                     "start")
     calendar = _norm_unit(tvar.attrs.get("calendar", "standard"))
-    if calendar not in _REAL_CALENDARS:
+    if calendar not in _REAL_CALENDARS | _DATE_CALENDARS:
         raise _fail(path, key, f"time variable '{name}' has calendar {calendar!r}; allowed: "
-                    "standard, gregorian or proleptic_gregorian")
+                    f"{_CALENDARS_ALLOWED}")
     import cftime
+    micro_units = f"microseconds since {ref_text}"
+    one = timedelta(microseconds=1)
     try:
-        ref = cftime.num2date(0, str(units), calendar, only_use_cftime_datetimes=False,
-                              only_use_python_datetimes=True)
+        if calendar in _REAL_CALENDARS:      # elapsed time from the reference date
+            ref = cftime.num2date(0, micro_units, calendar, only_use_cftime_datetimes=False,
+                                  only_use_python_datetimes=True)
+            ref = datetime(ref.year, ref.month, ref.day, ref.hour, ref.minute, ref.second,
+                           ref.microsecond, tzinfo=timezone.utc)
+            return ((ref - start) // one + offsets) / 1e6, {}
+        dates = cftime.num2date(offsets, micro_units, calendar)
     except Exception as e:  # cftime raises ValueError and others for unparsable dates
         raise _fail(path, key, f"time variable '{name}' units {units!r}: cannot read the "
                     f"reference date ({_why(e)})") from None
-    ref = datetime(ref.year, ref.month, ref.day, ref.hour, ref.minute, ref.second,
-                   ref.microsecond, tzinfo=timezone.utc)
-    return (ref - start).total_seconds() + values * _TIME_FACTORS[word]
+    times = np.empty(values.size)
+    missing = {}
+    for k, d in enumerate(np.ravel(dates)):
+        try:
+            real = datetime(d.year, d.month, d.day, d.hour, d.minute, d.second,
+                            d.microsecond, tzinfo=timezone.utc)
+        except ValueError:                   # Feb 30, or Feb 29 of a common year
+            times[k] = np.nan
+            missing[k] = f"{d.isoformat()} ({calendar})"
+        else:
+            times[k] = ((real - start) // one) / 1e6
+    return times, missing
 
 
-def _units_factor(path, key, var, table: dict, allowed: str, what: str) -> float:
+def _needed_records(path, key, times: np.ndarray, missing: dict, start,
+                    duration: float) -> slice:
+    """The records a run of ``duration`` s needs, checked.
+
+    Those from the last at or before the run start to the first at or after its end, in
+    the file's order.  The records with a time (not in ``missing``) must increase and
+    cover the run; a record in ``missing`` (a date the run's calendar lacks) is left out
+    when the run does not need it, and an error when it does.
+    """
+    def refuse(k):
+        raise _fail(path, key, f"time record {k} is {missing[k]}, not a date of the run's "
+                    "(real, proleptic Gregorian) calendar, and the run needs it; allowed: "
+                    "real dates for the records from the last at or before the run start to "
+                    "the first at or after its end (other calendars are mapped by date)")
+
+    present = np.flatnonzero(np.isfinite(times)) if missing else np.arange(times.size)
+    if not present.size:
+        refuse(min(missing))
+    kept = times[present]
+    _check_times(path, key, kept, start, records=present)
+    if missing and (kept[-1] < duration - TIME_TOL or kept[0] > TIME_TOL):
+        after = [k for k in missing if k > present[-1]]   # the run would need the nearest
+        before = [k for k in missing if k < present[0]]
+        if kept[-1] < duration - TIME_TOL and after:
+            refuse(min(after))
+        if kept[0] > TIME_TOL and before:
+            refuse(max(before))
+    _check_cover(path, key, kept, start, duration)
+    span = present[_covering_records(kept, duration)]
+    records = slice(int(span[0]), int(span[-1]) + 1)
+    inside = [k for k in missing if records.start <= k < records.stop]
+    if inside:
+        refuse(min(inside))
+    return records
+
+
+def _units_converter(path, key, var, table: dict, allowed: str, what: str,
+                     target: str | None = None):
+    """The converter (:func:`unit_converter`) of a variable's units to ``target``."""
     units = var.attrs.get("units")
     if units is None:
         raise _fail(path, key, f"variable '{var.name}' ({what}) has no units attribute; "
                     f"allowed: {allowed}")
-    unit = _norm_unit(units)
-    if unit not in table:
+    convert = unit_converter(units, target, table)
+    if convert is None:
         raise _fail(path, key, f"variable '{var.name}' ({what}) has units {str(units)!r}; "
                     f"allowed: {allowed}")
-    return table[unit]
+    return convert
 
 
 def _load(path, key, var, tdim, xa: _Axis, ya: _Axis, squeeze: dict, records) -> np.ndarray:
@@ -708,18 +874,20 @@ class GriddedForcing:
                                 self.coords == "lonlat")
         data = self._data[component]
         used = np.unique(idx)
+        limit = SPEED_LIMIT[self.kind]
         for k in range(data.shape[0]):
             vals = data[k, used]
-            finite = np.isfinite(vals)
-            if not finite.all():
-                node = int(used[np.flatnonzero(~finite)[0]])
+            good = np.abs(vals) <= limit            # False for NaN too
+            if not good.all():
+                node = int(used[np.flatnonzero(~good)[0]])
                 point = int(np.flatnonzero((idx == node).any(axis=0))[0])
                 when = "steady field" if self.steady else \
                     f"time {_when(self._t[k], self._start)}"
                 where = _node(self._x, self._y, node)
                 raise _fail(self.source, self.key, f"variable '{self.names[component]}' = "
-                            f"{data[k, node]} at {when}, grid node ({where}), needed by point "
-                            f"{point}; allowed: finite values (m/s) around every model point")
+                            f"{data[k, node]:.6g} m/s at {when}, grid node ({where}), needed by "
+                            f"point {point}; allowed: finite values within +-{limit:g} m/s "
+                            "around every model point")
         self._prepared[name] = _Prepared(component, idx, w, shape)
 
     def _record(self, p: _Prepared, k: int) -> np.ndarray:
@@ -768,13 +936,27 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     ----------
     path : str or Path
         NetCDF file with u and v components on dims (time, y, x) -- 1-D coordinates x, y
-        in m -- or (time, lat, lon) in degrees; without a time dim (or with one record)
+        in a length unit -- or (time, lat, lon) in degrees; without a time dim (or with one record)
         the field is steady.  Coordinates may descend.  Components are found by CF
         standard_name (``eastward_wind``/``northward_wind``, ``x_wind``/``y_wind``;
         ``eastward_sea_water_velocity``/..., ``sea_water_x_velocity``/...) or by name
-        (wind: u/v, uas/vas, u10/v10; current: u/v, uo/vo, water_u/water_v); units m/s
-        (or knots).  Time is CF ``<unit> since <date>`` or plain seconds since the run
-        start.  Other dimensions must have length 1.
+        (wind: u/v, uas/vas, u10/v10; current: u/v, uo/vo, water_u/water_v); units any
+        UDUNITS speed (m/s, ``cm s-1``, ``km/h``, knots, ...; ``ms-1`` is m/s), x and y
+        any UDUNITS length (m, km, ...).  Time is CF ``<unit> since <date>`` or a plain
+        time since the run start, the unit any UDUNITS time of fixed length (``ms``, s,
+        minutes, hours, days, ...; months and years are refused, their length depends on
+        the calendar).  Calendars standard, gregorian and proleptic_gregorian are real
+        time; julian, noleap/365_day, all_leap/366_day and 360_day are put on the run's
+        clock (the real calendar from ``start``) by their date labels: a record of
+        2005-03-01 00:00 in any calendar is at 2005-03-01 00:00 UTC (like xarray's
+        ``convert_calendar(align_on="date")``).  A record dated where the real calendar
+        has no such day (360_day's Feb 30, all_leap's Feb 29 of a common year, julian's
+        1900-02-29) is an error only when the run needs it -- when it lies among the
+        records from the last at or before the run start to the first at or after its
+        end, or is the nearest record beyond the real-dated ones where those stop short
+        of the run -- and is otherwise left out with the other records the run does not
+        need.  The records kept must increase strictly and cover the run.  Other
+        dimensions must have length 1.
     key : str
         The case key naming the file, for messages.
     kind : {"wind", "current"}
@@ -810,21 +992,19 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
         if vtdim != tdim:
             raise _fail(path, key, f"variables '{names['u']}' and '{names['v']}' have "
                         f"different time dimensions ({tdim}, {vtdim})")
-        factors = {c: _units_factor(path, key, ds[n], _SPEED_UNITS, _SPEED_ALLOWED,
-                                    f"{c} component") for c, n in names.items()}
+        to_ms = {c: _units_converter(path, key, ds[n], _SPEED_UNITS, _SPEED_ALLOWED,
+                                     f"{c} component", "m/s") for c, n in names.items()}
         records = None
         if tdim is None:
             times = np.zeros(1)
         else:
-            times = _decode_times(path, key, tvar, start)
+            times, missing = _decode_times(path, key, tvar, start)
             if times.size != ds[names["u"]].sizes[tdim]:
                 raise _fail(path, key, f"time variable '{tvar.name}' has {times.size} values "
                             f"but dimension '{tdim}' has {ds[names['u']].sizes[tdim]}")
-            _check_times(path, key, times, start)
-            _check_cover(path, key, times, start, duration)
-            records = _covering_records(times, duration)
+            records = _needed_records(path, key, times, missing, start, duration)
             times = times[records]
-        data = {c: _load(path, key, ds[n], tdim, xa, ya, layouts[c][2], records) * factors[c]
+        data = {c: to_ms[c](_load(path, key, ds[n], tdim, xa, ya, layouts[c][2], records))
                 for c, n in names.items()}
     return GriddedForcing(source=path, key=key, kind=kind, coords=coords, names=names,
                           times=times, u=data["u"], v=data["v"], xaxis=xa, yaxis=ya,
@@ -865,7 +1045,8 @@ def read_ice_netcdf(path, key: str, coords: str, px, py) -> tuple[np.ndarray, np
     ----------
     path : str or Path
         NetCDF file with thickness (names thickness, sit, hi, ice_thickness, or
-        standard_name sea_ice_thickness; units m or cm) and concentration (names
+        standard_name sea_ice_thickness; units any UDUNITS length: m, cm, ...) and
+        concentration (names
         concentration, sic, aice, siconc, or standard_name sea_ice_area_fraction; units
         ``1``/``""`` (fraction) or ``%``/``percent``) on dims (y, x) or (lat, lon), or with
         a length-1 time dimension.
@@ -895,26 +1076,26 @@ def read_ice_netcdf(path, key: str, coords: str, px, py) -> tuple[np.ndarray, np
         hname = _find_var(ds, path, key, _THICKNESS_VAR, "ice thickness")
         cname = _find_var(ds, path, key, _CONCENTRATION_VAR, "ice concentration")
         fields = {}
-        for name, table, allowed, what in (
-                (hname, _THICKNESS_UNITS, "m or cm", "ice thickness"),
+        for name, table, allowed, what, target in (
+                (hname, _THICKNESS_UNITS, _LENGTH_ALLOWED, "ice thickness", "m"),
                 (cname, _FRACTION_UNITS, "'1' or '' (fraction) or '%'/'percent'",
-                 "ice concentration")):
+                 "ice concentration", None)):
             tdim, _, squeeze = _layout(ds, path, key, name, xa, ya)
             if tdim is not None:
                 raise _fail(path, key, f"variable '{name}' has {ds[name].sizes[tdim]} time "
                             "records; allowed: one (an initial state)")
-            factor = _units_factor(path, key, ds[name], table, allowed, what)
-            fields[name] = _load(path, key, ds[name], None, xa, ya, squeeze, None)[0] * factor
+            convert = _units_converter(path, key, ds[name], table, allowed, what, target)
+            fields[name] = convert(_load(path, key, ds[name], None, xa, ya, squeeze, None)[0])
     idx, w, shape = _locate(path, key, xa, ya, px, py, coords == "lonlat")
     h = _interp_finite(path, key, xa, ya, hname, fields[hname].ravel(), idx, w, px, py)
     a = _interp_finite(path, key, xa, ya, cname, fields[cname].ravel(), idx, w, px, py)
     u = xa.unit
-    neg = np.flatnonzero(h < 0.0)
+    neg = np.flatnonzero(~((h >= 0.0) & (h <= THICKNESS_LIMIT)))
     if neg.size:
         k = int(neg[0])
         raise _fail(path, key, f"variable '{hname}' = {h[k]:.6g} m at point {k} "
                     f"({xa.label}={np.ravel(px)[k]:.9g} {u}, {ya.label}={np.ravel(py)[k]:.9g} "
-                    f"{u}); allowed: thickness >= 0")
+                    f"{u}); allowed: thickness in [0, {THICKNESS_LIMIT:g}] m")
     off = np.flatnonzero((a < -1e-6) | (a > 1.0 + 1e-6))
     if off.size:
         k = int(off[0])

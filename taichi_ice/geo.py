@@ -68,9 +68,12 @@ def fill_from_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 
 def read_bathymetry(path: str, key: str = "ocean.bathymetry"):
-    """(lon, lat, depth) of a NetCDF bathymetry: depth in metres, positive down, on
-    (lat, lon); NaN, fill values or depth <= 0 are land.  Returns depth as (nlon, nlat)."""
+    """(lon, lat, depth) of a NetCDF bathymetry: depth positive down, in any UDUNITS length
+    (m, km, fathoms, ...; converted to metres), on (lat, lon); NaN, fill values or depth
+    <= 0 are land.  Returns depth as (nlon, nlat)."""
     import xarray as xr
+
+    from .forcing import unit_converter
     from .netcdf3 import truncation
     where = f"{path} ({key})"
     try:
@@ -92,9 +95,12 @@ def read_bathymetry(path: str, key: str = "ocean.bathymetry"):
             raise ConfigError(f"{where}: no depth variable; allowed: 'depth' or a CF "
                               "standard_name sea_floor_depth_below_*")
         var = ds[names[0]]
-        if var.attrs.get("units", "") not in ("m", "meter", "meters", "metre", "metres"):
+        to_metres = unit_converter(var.attrs.get("units", ""), "m",
+                                   dict.fromkeys(("m", "meter", "meters", "metre", "metres"), 1.0))
+        if to_metres is None:
             raise ConfigError(f"{where}: variable '{names[0]}' has units "
-                              f"{var.attrs.get('units', '(none)')!r}; allowed: m")
+                              f"{var.attrs.get('units', '(none)')!r}; allowed: any UDUNITS "
+                              "length (m, km, fathoms, ...)")
         dims = [d for d in var.dims]
         lat_dim = next((d for d in dims if d in ("lat", "latitude")), None)
         lon_dim = next((d for d in dims if d in ("lon", "longitude")), None)
@@ -103,7 +109,7 @@ def read_bathymetry(path: str, key: str = "ocean.bathymetry"):
                               "allowed: (lat, lon)")
         lon = np.asarray(ds[lon_dim].values, float)
         lat = np.asarray(ds[lat_dim].values, float)
-        depth = np.asarray(var.transpose(lon_dim, lat_dim).values, float)
+        depth = to_metres(np.asarray(var.transpose(lon_dim, lat_dim).values, float))
     for name, c in ((lon_dim, lon), (lat_dim, lat)):
         if len(c) < 2 or not np.all(np.diff(c) > 0):
             raise ConfigError(f"{where}: coordinate '{name}' is not strictly increasing")

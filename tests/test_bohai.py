@@ -249,11 +249,12 @@ def test_bathymetry_reader(tmp_path):
     assert edge[0, 0] == lin[0, 0]
     with pytest.raises(ConfigError, match="its cells"):
         interpolate_depth(lon, lat, lin, np.array([lon[0] - 1.1 * half]), lat[:1], "t")
-    ds = xr.Dataset({"depth": (("lat", "lon"), np.ones((3, 4)), {"units": "feet"})},
+    # feet are a length (converted, tests/test_forcing.py); a pressure is not
+    ds = xr.Dataset({"depth": (("lat", "lon"), np.ones((3, 4)), {"units": "Pa"})},
                     coords={"lat": [1.0, 2.0, 3.0], "lon": [1.0, 2.0, 3.0, 4.0]})
-    ds.to_netcdf(tmp_path / "ft.nc")
-    with pytest.raises(ConfigError, match="allowed: m"):
-        read_bathymetry(str(tmp_path / "ft.nc"))
+    ds.to_netcdf(tmp_path / "pa.nc")
+    with pytest.raises(ConfigError, match="units 'Pa'; allowed: any UDUNITS length"):
+        read_bathymetry(str(tmp_path / "pa.nc"))
     ds.rename({"depth": "zz"}).to_netcdf(tmp_path / "nodepth.nc")
     with pytest.raises(ConfigError, match="no depth variable"):
         read_bathymetry(str(tmp_path / "nodepth.nc"))

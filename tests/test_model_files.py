@@ -103,3 +103,52 @@ def test_file_keys_are_checked(change, words):
     from taichi_ice.config import ConfigError
     with pytest.raises(ConfigError, match=words.replace(".", r"\.")):
         _case(**change)
+
+
+def test_udunits_and_noleap_files_give_the_same_run(cpu_arch, tmp_path):
+    """Wind in km/h and current in cm s-1 on x, y in km, with times in milliseconds since a
+    date of the noleap calendar: the same fields.nc, value for value, as the same data in
+    m s-1, metres and seconds.  The run starts on 2004-03-01, after the Feb 29 noleap
+    lacks: the file's records are on the run's clock by their dates, not elapsed time."""
+    import taichi_ice
+    x = np.arange(-1000.0, 21001.0, 2000.0)
+    y = np.arange(-1000.0, 17001.0, 2000.0)
+    # s from 2004-03-01 00:00 UTC; a record at -120 s would be noleap's Feb 28 23:58, on
+    # the run's clock a day and two minutes before the start
+    t = np.array([0.0, 180.0, 420.0])
+    K, J, I = np.meshgrid(np.arange(t.size), np.arange(y.size), np.arange(x.size),
+                          indexing="ij")
+    # speeds whose km/h and cm s-1 values convert back to these doubles exactly
+    wind_kmh = {"u": 18.0 * (1 + (I + J + K) % 3), "v": -18.0 * ((I * J + K) % 2)}
+    current_cms = {"uo": 1.0 * (I + 2 * K), "vo": -2.0 * J + 3.0 * K}
+
+    def write(path, data, units, km):
+        """``data`` in ``units`` on x, y in km with noleap times in ms (km), or on x, y
+        in metres with times in s since the run start."""
+        scale, xy_units = (1e-3, "km") if km else (1.0, "m")
+        time = ("time", (86400.0 + t) * 1e3, {"units": "milliseconds since 2004-02-28 00:00:00",
+                                              "calendar": "noleap"}) if km else \
+            ("time", t, {"units": "s"})
+        xr.Dataset({n: (("time", "y", "x"), v, {"units": units}) for n, v in data.items()},
+                   coords={"time": time, "x": ("x", x * scale, {"units": xy_units}),
+                           "y": ("y", y * scale, {"units": xy_units})}).to_netcdf(path)
+
+    write(tmp_path / "wind_ms.nc", {n: v / 3.6 for n, v in wind_kmh.items()}, "m s-1", False)
+    write(tmp_path / "cur_ms.nc", {n: v / 100.0 for n, v in current_cms.items()}, "m s-1",
+          False)
+    write(tmp_path / "wind_kmh.nc", wind_kmh, "km/h", True)
+    write(tmp_path / "cur_cms.nc", current_cms, "cm s-1", True)
+    case = {**BASE, "time": {"dt": 60.0, "duration": 300.0,
+                             "start": "2004-03-01T08:00:00+08:00"},
+            "output": {"interval": 150.0, "pictures": False}}
+    for name, wind, cur in (("ms", "wind_ms.nc", "cur_ms.nc"),
+                            ("other", "wind_kmh.nc", "cur_cms.nc")):
+        taichi_ice.run({**case, "wind": {"file": str(tmp_path / wind)},
+                        "current": {"file": str(tmp_path / cur)}}, arch="cpu",
+                       out=tmp_path / name)
+    with xr.open_dataset(tmp_path / "ms" / "fields.nc") as ref, \
+            xr.open_dataset(tmp_path / "other" / "fields.nc") as got:
+        assert ref.sizes["time"] == 3
+        xr.testing.assert_equal(ref.drop_attrs(), got.drop_attrs())
+        u = ref["u"].isel(time=-1).values
+        assert np.nanstd(u[u != 0]) > 1e-4          # the forcing is not uniform: it shows
