@@ -8,10 +8,15 @@ the plane is cyclonic.  A model coordinate x in [0, nx dx] is the projected east
 X = x_min + x, likewise Y = y_min + y, in metres; distances and winds are taken in the
 projected plane (its scale factor is 1 at 70 N, ~0.97 at the pole, ~1.03 at 60 N).
 Arrays are indexed [i, j] with i along x, as on :class:`taichi_ice.grid.Grid`.
+
+Land is by area: a cell is land when more than half of it is land in the 1 km GLOBE mask
+of ``global-land-mask`` (:func:`land_fraction`: points ~1 km apart, at least 5 x 5 a
+cell, sampled only in the cells near a coast).  Cell areas (:func:`cell_area`) are true
+areas on the ellipsoid; the cells' corners (:func:`cell_vertices`) are the CF bounds.
 """
 
 import math
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 import taichi as ti
@@ -36,6 +41,72 @@ def lonlat(X, Y):
     return _transformer(True).transform(np.asarray(X, float), np.asarray(Y, float))
 
 
+# EPSG:3413 written out for numpy, for the land sampling below (points ~1 km apart over
+# the shipped square are 4e7, 1.6e8 at 2.5 km): pyproj's inverse costs 410 ns a point
+# here, this one 100 ns (tests/test_arctic_geo.py checks it against pyproj's).  Snyder (1987), Map Projections -- A Working Manual, polar
+# stereographic on the ellipsoid with a standard parallel: rho = a m_c t / t_c (21-34),
+# t = tan(pi/4 - phi/2) / ((1 - e sin phi) / (1 + e sin phi))^(e/2) (15-9),
+# m = cos phi / sqrt(1 - e^2 sin^2 phi) (14-15); inversely the conformal latitude
+# chi = pi/2 - 2 atan t and phi from it by the series in sin 2 chi (3-5).
+SEMI_MAJOR_AXIS, FLATTENING = 6378137.0, 1.0 / 298.257223563      # WGS 84
+LAT_TRUE_SCALE, LON_CENTRAL = 70.0, -45.0                            # degrees
+_E = math.sqrt(FLATTENING * (2.0 - FLATTENING))
+
+
+def _t(phi):
+    s = np.sin(phi)
+    return np.tan(0.25 * np.pi - 0.5 * phi) / ((1.0 - _E * s) / (1.0 + _E * s)) ** (0.5 * _E)
+
+
+_PHI_C = math.radians(LAT_TRUE_SCALE)
+_M_C = math.cos(_PHI_C) / math.sqrt(1.0 - (_E * math.sin(_PHI_C)) ** 2)
+_RHO_PER_T = SEMI_MAJOR_AXIS * _M_C / float(_t(_PHI_C))               # rho = _RHO_PER_T t
+_E2 = _E * _E
+_CHI_TO_PHI = (_E2 / 2 + 5 * _E2 ** 2 / 24 + _E2 ** 3 / 12 + 13 * _E2 ** 4 / 360,
+               7 * _E2 ** 2 / 48 + 29 * _E2 ** 3 / 240 + 811 * _E2 ** 4 / 11520,
+               7 * _E2 ** 3 / 120 + 81 * _E2 ** 4 / 1120,
+               4279 * _E2 ** 4 / 161280)
+
+
+def latitude_of_radius(rho):
+    """Geodetic latitude (degrees) of the points at distance ``rho`` (m) from the pole in
+    the EPSG:3413 plane (it depends on nothing else); decreasing in rho.  With
+    t = tan u: chi = pi/2 - 2u, so sin 2 chi = sin 4u and cos 2 chi = -cos 4u come from t
+    without trigonometry, and the series is summed by Clenshaw's recurrence."""
+    t = np.asarray(rho, float) / _RHO_PER_T
+    q = 1.0 / (1.0 + t * t)
+    s2u, c2u = 2.0 * t * q, (1.0 - t * t) * q                # sin 2u, cos 2u
+    sin2chi, cos2chi = 2.0 * s2u * c2u, s2u * s2u - c2u * c2u
+    b2, b4, b6, b8 = _CHI_TO_PHI
+    c = 2.0 * cos2chi
+    y3 = b6 + c * b8
+    y2 = b4 + c * y3 - b8
+    y1 = b2 + c * y2 - y3
+    return np.degrees(0.5 * np.pi - 2.0 * np.arctan(t) + sin2chi * y1)
+
+
+def fast_lonlat(X, Y):
+    """:func:`lonlat` in numpy: (lon, lat) in degrees, lon in [-180, 180), within 1e-9
+    degree of pyproj's.  45 W is the -Y axis, longitude grows counter-clockwise."""
+    X, Y = np.asarray(X, float), np.asarray(Y, float)
+    lon = LON_CENTRAL + np.degrees(np.arctan2(X, -Y))
+    return (lon + 180.0) % 360.0 - 180.0, latitude_of_radius(np.hypot(X, Y))
+
+
+def areal_scale(lat):
+    """The projection's areal scale factor k^2 at geodetic latitude ``lat`` (degrees): a
+    small area A on the ellipsoid covers k^2 A of the plane (conformal: k in every
+    direction).  k = rho / (a m) = m_c t / (t_c m), written with
+    t / cos phi = 1 / ((1 + sin phi) ((1 - e sin phi) / (1 + e sin phi))^(e/2)), finite at
+    the pole; ``pyproj.Proj.get_factors(...).areal_scale`` gives the same
+    (tests/test_arctic_geo.py).  1 at 70 N, 0.941 at the pole, 1.080 at 60 N."""
+    s = np.sin(np.radians(np.asarray(lat, float)))
+    t_over_m = np.sqrt(1.0 - _E2 * s * s) / (
+        (1.0 + s) * ((1.0 - _E * s) / (1.0 + _E * s)) ** (0.5 * _E))
+    k = _RHO_PER_T / SEMI_MAJOR_AXIS * t_over_m                    # m_c / t_c = rho / (a t)
+    return k * k
+
+
 def cell_centres(x_min, y_min, nx, ny, dx, dy):
     """Projected (X, Y) of the cell centres ((i + 1/2) dx, (j + 1/2) dy), shape (nx, ny)."""
     X = x_min + (np.arange(nx) + 0.5) * dx
@@ -43,13 +114,186 @@ def cell_centres(x_min, y_min, nx, ny, dx, dy):
     return np.meshgrid(X, Y, indexing="ij")
 
 
+def cell_area(x_min, y_min, nx, ny, dx, dy) -> np.ndarray:
+    """True area (m2) of each cell on the WGS 84 ellipsoid, (nx, ny): the integral of
+    1 / k^2 (:func:`areal_scale`) over the cell's dx dy of the plane, by 2 x 2-point
+    Gauss-Legendre quadrature, 1 / k^2 -- a function of the distance from the pole alone
+    -- interpolated linearly in a table 50 m apart (7e-12 off).  The quadrature's error,
+    against 6 x 6 points, is below 1e-12 of the area at 25 km (the midpoint rule, dx dy /
+    k^2 at the centre, is 1.3e-6 off there); tests/test_arctic_geo.py sums it against
+    pyproj.Geod's area of the region."""
+    corner = max(abs(x_min), abs(x_min + nx * dx)), max(abs(y_min), abs(y_min + ny * dy))
+    rho = np.linspace(0.0, math.hypot(*corner) + 100.0, int(math.hypot(*corner) / 50.0) + 3)
+    inv_k2 = 1.0 / areal_scale(latitude_of_radius(rho))
+    g = 0.5 / math.sqrt(3.0)
+    area = np.zeros((nx, ny))
+    for a in (0.5 - g, 0.5 + g):
+        for b in (0.5 - g, 0.5 + g):
+            X = (x_min + (np.arange(nx) + a) * dx)[:, None]
+            Y = (y_min + (np.arange(ny) + b) * dy)[None, :]
+            # (along a row the distances change smoothly: np.interp's search is cheap)
+            area += np.interp(np.hypot(X, Y), rho, inv_k2)
+    return area * (0.25 * dx * dy)
+
+
+def cell_vertices(x_min, y_min, nx, ny, dx, dy):
+    """(lon, lat) in degrees of each cell's four corners, each (nx, ny, 4), counter-clockwise
+    seen from above -- (x0, y0), (x1, y0), (x1, y1), (x0, y1) -- as CF's vertex bounds
+    want (the projection keeps orientation: east is counter-clockwise about the pole).  A
+    corner's longitude is put within 180 degrees of the cell's centre's, so a cell across
+    the antimeridian does not straddle 360 degrees (only the cell holding the pole spans
+    every longitude).  Through :func:`fast_lonlat`, within 1e-9 degree of pyproj's (the
+    6.6e6 corners at 2.5 km: 0.6 s, by pyproj 2.7 s)."""
+    xe = x_min + np.arange(nx + 1) * dx
+    ye = y_min + np.arange(ny + 1) * dy
+    lon_e, lat_e = fast_lonlat(xe[:, None], ye[None, :])
+    lon_c, _ = fast_lonlat(*cell_centres(x_min, y_min, nx, ny, dx, dy))
+    corners = ((slice(None, -1), slice(None, -1)), (slice(1, None), slice(None, -1)),
+               (slice(1, None), slice(1, None)), (slice(None, -1), slice(1, None)))
+    lon = np.stack([lon_e[c] for c in corners], axis=-1)
+    lat = np.stack([lat_e[c] for c in corners], axis=-1)
+    lon = lon_c[..., None] + (lon - lon_c[..., None] + 180.0) % 360.0 - 180.0
+    return lon, lat
+
+
+# --- land by area: the fraction of each cell the 1 km GLOBE mask calls land -------------
+LAND_THRESHOLD = 0.5       # a cell is land when more than this fraction of it is
+SAMPLE_SPACING = 1000.0    # m: the samples' spacing, about the GLOBE mask's 1/120 degree
+MIN_SAMPLES = 5            # per cell side, at least (the lonlat grids' 5 x 5)
+BLOCK = 8                  # GLOBE pixels a side of the blocks of the uniformity test
+CHUNK = 1 << 20            # samples at a time (bounds the memory: ~0.1 GB of temporaries)
+SLAB = 1 << 18             # cells at a time of the uniformity test
+
+
+def samples_per_side(dx: float, dy: float) -> int:
+    """Samples along each side of a cell of dx x dy (m): one per ``SAMPLE_SPACING`` of the
+    longer side, at least ``MIN_SAMPLES`` -- 25 at 25 km, 10 at 10 km, 5 at 2.5 km."""
+    return max(MIN_SAMPLES, math.ceil(max(dx, dy) / SAMPLE_SPACING - 1e-9))
+
+
+@lru_cache(maxsize=1)
+def _globe():
+    """global_land_mask's GLOBE array (True on water, (21600, 43200) from 90 N, 180 W)
+    and the numbers ``globe.is_land`` turns degrees into indices with."""
+    from global_land_mask import globe
+    lat, lon = globe._lat, globe._lon
+    return (globe._mask, float(lat[0]), float(lat[1] - lat[0]), float(lat.min()),
+            float(lat.max()), float(lon[0]), float(lon[1] - lon[0]), float(lon.min()),
+            float(lon.max()))
+
+
+def globe_land(lon, lat) -> np.ndarray:
+    """``globe.is_land(lat, lon)`` (bool), the same arithmetic on the same array, without
+    its copies and range checks: lon in [-180, 180], lat in [-90, 90]."""
+    water, lat0, dlat, lat_lo, lat_hi, lon0, dlon, lon_lo, lon_hi = _globe()
+    i = ((np.clip(lat, lat_lo, lat_hi) - lat0) / dlat).astype(int)
+    j = ((np.clip(lon, lon_lo, lon_hi) - lon0) / dlon).astype(int)
+    return ~water[i, j]
+
+
+@lru_cache(maxsize=2)
+def _block_tables(block_rows: int):
+    """Summed-area tables (int32, (block_rows + 1, 5401)) of the BLOCK x BLOCK blocks of
+    GLOBE pixels, from the north edge, that hold some land and some water."""
+    water = _globe()[0][:BLOCK * block_rows]
+    packed = np.packbits(water, axis=1).reshape(block_rows, BLOCK, -1)  # 8 columns a byte
+    out = []
+    for some in ((packed != 255).any(axis=1), (packed != 0).any(axis=1)):  # land, water
+        s = np.zeros((block_rows + 1, some.shape[1] + 1), np.int32)
+        s[1:, 1:] = some.cumsum(axis=0, dtype=np.int32).cumsum(axis=1, dtype=np.int32)
+        out.append(s)
+    return tuple(out)
+
+
+def _uniform(xe0, xe1, ye0, ye1) -> np.ndarray:
+    """Per cell [xe0, xe1] x [ye0, ye1] (broadcast): 0 when every GLOBE pixel its points can
+    fall in is water, 1 when every one is land, -1 when they are mixed.  The cell's points
+    lie between the latitudes of its nearest and farthest points from the pole (latitude
+    depends on that distance alone) and, unless it holds the pole, between the longitudes
+    of its extreme corners (a rectangle without the origin is seen from it within the angles
+    of its vertices); one pixel of margin on each side covers the round-off."""
+    _, lat0, dlat, _, _, _, dlon, _, _ = _globe()
+    ncol, nrow = round(360.0 / dlon), round(180.0 / -dlat)
+
+    def near_far(a, b):
+        near = np.where((a <= 0.0) & (b >= 0.0), 0.0, np.minimum(np.abs(a), np.abs(b)))
+        return near, np.maximum(np.abs(a), np.abs(b))
+    nx_, fx = near_far(xe0, xe1)
+    ny_, fy = near_far(ye0, ye1)
+    rho_near, rho_far = np.hypot(nx_, ny_), np.hypot(fx, fy)
+    row0 = np.floor((latitude_of_radius(rho_near) - lat0) / dlat).astype(int) - 1
+    row1 = np.floor((latitude_of_radius(rho_far) - lat0) / dlat).astype(int) + 1
+    row0, row1 = np.maximum(row0, 0), np.minimum(row1, nrow - 1)
+    theta = np.arctan2(0.5 * (xe0 + xe1), -0.5 * (ye0 + ye1))
+    lo, hi = np.full(theta.shape, np.inf), np.full(theta.shape, -np.inf)
+    for x in (xe0, xe1):
+        for y in (ye0, ye1):
+            d = (np.arctan2(x, -y) - theta + np.pi) % (2.0 * np.pi) - np.pi
+            lo, hi = np.minimum(lo, d), np.maximum(hi, d)
+    lon_lo = LON_CENTRAL + np.degrees(theta + lo) + 180.0
+    lon_hi = LON_CENTRAL + np.degrees(theta + hi) + 180.0
+    col0 = np.floor(lon_lo / dlon).astype(int) - 1
+    col1 = np.floor(lon_hi / dlon).astype(int) + 1
+    full = (rho_near == 0.0) | (col1 - col0 + 1 >= ncol)
+    col1 = np.where(full, ncol - 1, col1 - col0 + col0 % ncol)
+    col0 = np.where(full, 0, col0 % ncol)                 # col0 in [0, ncol), col1 >= col0
+    rows = -(-(int(row1.max()) + 1) // BLOCK)
+    rows = min(-(-rows // 75) * 75, nrow // BLOCK)      # in steps of 5 degrees (the cache)
+    r0, r1 = row0 // BLOCK, row1 // BLOCK + 1
+
+    def count(s, c0, c1, on):                  # blocks [r0, r1) x [c0, c1) where on
+        c0, c1 = np.where(on, c0, 0), np.where(on, c1, 0)
+        return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
+    wraps = col1 >= ncol
+    out = []
+    for s in _block_tables(rows):
+        n = count(s, col0 // BLOCK, np.minimum(col1, ncol - 1) // BLOCK + 1, True)
+        n = n + count(s, 0, (col1 - ncol) // BLOCK + 1, wraps)
+        out.append(n)
+    land, water = out
+    return np.where(land == 0, 0, np.where(water == 0, 1, -1)).astype(np.int8)
+
+
+def land_fraction(x_min, y_min, nx, ny, dx, dy, sub: int | None = None) -> np.ndarray:
+    """Fraction (0..1, (nx, ny)) of each cell of the EPSG:3413 grid that the 1 km GLOBE
+    mask (``global_land_mask``) calls land: the share of ``sub`` x ``sub`` points at the
+    centres of equal sub-cells (default :func:`samples_per_side`: ~1 km apart, at least
+    5 x 5) that fall on land.  Cells whose points can only fall on water (or only on land)
+    -- all the GLOBE pixels of a box around the cell are -- get 0 (1) without sampling
+    (:func:`_uniform`); so the result is that of sampling every cell (4.1e7 points at 25
+    and 10 km, 1.6e8 at 2.5 km), at the cost of the coasts' cells (15, 9 and 6 % of
+    them).  Measured on the shipped 6400 km square, 2-core machine: 0.6 s at 25 km, 0.5 s
+    at 10 km, 3.4 s at 2.5 km, after loading the GLOBE mask (3.8 s, as before) and its
+    block tables (0.2 s, once a process).  Points go through :func:`fast_lonlat`."""
+    sub = sub or samples_per_side(dx, dy)
+    frac = np.empty((nx, ny))
+    off = (np.arange(sub) + 0.5) / sub
+    xe = x_min + np.arange(nx + 1) * dx
+    ye = y_min + np.arange(ny + 1) * dy
+    step, per = max(1, SLAB // max(ny, 1)), max(1, CHUNK // sub ** 2)   # rows, cells
+    for i0 in range(0, nx, step):
+        i1 = min(nx, i0 + step)
+        u = _uniform(xe[i0:i1, None], xe[i0 + 1:i1 + 1, None], ye[None, :-1], ye[None, 1:])
+        frac[i0:i1] = np.maximum(u, 0)
+        ii, jj = np.nonzero(u < 0)
+        for k in range(0, len(ii), per):
+            i, j = ii[k:k + per], jj[k:k + per]
+            X = x_min + (i0 + i[:, None, None] + off[None, :, None]) * dx
+            Y = y_min + (j[:, None, None] + off[None, None, :]) * dy
+            lon, lat = fast_lonlat(np.broadcast_to(X, (len(i), sub, sub)),
+                                   np.broadcast_to(Y, (len(i), sub, sub)))
+            frac[i0 + i, j] = globe_land(lon, lat).mean(axis=(1, 2))
+    return frac
+
+
 def land_mask(lon, lat) -> np.ndarray:
-    """1 on land, 0 on ocean (int8), sampled at the given points (pass cell centres: a
-    cell is land when its centre is).  Source: ``global_land_mask.is_land``, the 1 km
-    (1/120 degree) GLOBE land/ocean mask; lakes mostly count as land.  That package wants
-    lon in [-180, 180] (it raises outside), so lon is wrapped; lat is clipped to +-90
-    against round-off of the inverse projection.  Note :meth:`Grid.set_mask` takes the
-    opposite convention (1 water): pass ``1 - land_mask(...)``."""
+    """1 on land, 0 on ocean (int8), sampled at the given points.  Source:
+    ``global_land_mask.is_land``, the 1 km (1/120 degree) GLOBE land/ocean mask; lakes
+    mostly count as land.  That package wants lon in [-180, 180] (it raises outside), so
+    lon is wrapped; lat is clipped to +-90 against round-off of the inverse projection.
+    (The grid's cells are land by area: :func:`land_fraction`.)  Note
+    :meth:`Grid.set_mask` takes the opposite convention (1 water): pass
+    ``1 - land_mask(...)``."""
     from global_land_mask import globe
     lon = (np.asarray(lon, float) + 180.0) % 360.0 - 180.0
     lat = np.clip(np.asarray(lat, float), -90.0, 90.0)
@@ -210,24 +454,42 @@ class ArcticWind:
 
 class Geography:
     """The Arctic case's grid in geographic terms, from a checked configuration: cell-centre
-    projected coordinates ``X, Y``, ``lon, lat``, ``land`` (1 on land), and the initial
-    ice ``thickness`` (h_i, m) and ``concentration`` per cell (0 on land and outside the
-    March-like edge), all (nx, ny).  Particles take their cell's values."""
+    projected coordinates ``X, Y``, ``lon, lat``, ``land_fraction`` (:func:`land_fraction`)
+    and ``land`` (1 where that is above :data:`LAND_THRESHOLD`), and the initial ice
+    ``thickness`` (h_i, m) and ``concentration`` per cell (0 on land and outside the
+    March-like edge), all (nx, ny); ``cell_area`` (m2, :func:`cell_area`) and
+    :meth:`bounds` when asked for (the output).  Particles take their cell's values."""
 
     def __init__(self, cfg: dict):
         from .config import grid_shape
         a = cfg["arctic"]
         nx, ny = grid_shape(cfg)
         dx, dy = cfg["grid"]["dx"], cfg["grid"]["dy"]
-        self.X, self.Y = cell_centres(a["x_min"], a["y_min"], nx, ny, dx, dy)
+        self.cells = (a["x_min"], a["y_min"], nx, ny, dx, dy)
+        self.X, self.Y = cell_centres(*self.cells)
         self.lon, self.lat = lonlat(self.X, self.Y)
-        self.land = land_mask(self.lon, self.lat).astype(np.int32)
+        self.land_fraction = land_fraction(*self.cells)
+        self.land = (self.land_fraction > LAND_THRESHOLD).astype(np.int32)
         edge = {"edge_lat": a["edge_lat"], "atlantic_lat": a["atlantic_lat"]}
         water = self.land == 0
         self.thickness = np.where(water, ice_thickness(
             self.lon, self.lat, self.X, self.Y, h_base=a["h_base"], h_bump=a["h_bump"],
             h_edge=a["h_edge"], **edge), 0.0)
         self.concentration = np.where(water, ice_concentration(self.lon, self.lat, **edge), 0.0)
+
+    @cached_property
+    def cell_area(self) -> np.ndarray:
+        return cell_area(*self.cells)
+
+    def bounds(self) -> dict:
+        """CF cell bounds: ``x_bnds`` (nx, 2), ``y_bnds`` (ny, 2) in metres and the
+        corners' ``lon_bnds``, ``lat_bnds`` (nx, ny, 4) (:func:`cell_vertices`)."""
+        x_min, y_min, nx, ny, dx, dy = self.cells
+        xe, ye = x_min + np.arange(nx + 1) * dx, y_min + np.arange(ny + 1) * dy
+        lon, lat = cell_vertices(*self.cells)
+        return {"x_bnds": np.stack([xe[:-1], xe[1:]], axis=-1),
+                "y_bnds": np.stack([ye[:-1], ye[1:]], axis=-1),
+                "lon_bnds": lon, "lat_bnds": lat}
 
 
 def wind_from_config(cfg: dict) -> ArcticWind:

@@ -6,14 +6,17 @@ the meridian; the true x-length of a cell row is ``dx cos(lat) / cos(lat0)``
 (:meth:`taichi_ice.grid.Grid.set_metric`), and f = 2 Omega sin(lat).
 
 Land comes from the coastline of ``global-land-mask`` (GLOBE, 1 km): a cell is land when
-more than half of 5 x 5 points inside it are.  Depth comes from ``ocean.bathymetry`` (a
-NetCDF of depth on latitude and longitude), bilinearly interpolated after the bathymetry's
-own land has been filled from its nearest water, so that every water cell of the coastline
-gets a depth; cells shallower than ``ocean.dry_depth`` become land (tidal flats: kept as
-permanently wet water they detune a near-resonant tide), the rest is floored at
-``ocean.min_depth`` (no wetting and drying).  Water not
-connected to the open boundary (lakes, lagoons the grid cannot resolve) becomes land when
-the tide model runs.
+more than half of 5 x 5 points inside it are (:func:`land_fraction`; 5 x 5 whatever the
+cell size: on the shipped Bohai case's 0.1 degree cells, points ~1 km apart as on the
+Arctic grid, 12 x 12, would turn 10 of its 3200 cells and change its validated results).
+Cell areas are on the model's sphere (:func:`cell_area`).  Depth comes from
+``ocean.bathymetry`` (a NetCDF of depth on latitude and longitude), bilinearly
+interpolated after the bathymetry's own land has been filled from its nearest water, so
+that every water cell of the coastline gets a depth; cells shallower than
+``ocean.dry_depth`` become land (tidal flats: kept as permanently wet water they detune a
+near-resonant tide), the rest is floored at ``ocean.min_depth`` (no wetting and drying).
+Water not connected to the open boundary (lakes, lagoons the grid cannot resolve) becomes
+land when the tide model runs.
 """
 import math
 
@@ -23,6 +26,8 @@ from .config import EARTH_RADIUS, ConfigError
 
 OMEGA = 7.2921e-5          # Earth's rotation rate (1/s)
 SUBSAMPLE = 5              # coastline points per cell side
+LAND_THRESHOLD = 0.5       # a cell is land when more than this fraction of it is
+CHUNK = 1 << 22            # coastline points at a time (bounds the memory)
 
 
 def centres(lo: float, step: float, n: int) -> np.ndarray:
@@ -30,17 +35,32 @@ def centres(lo: float, step: float, n: int) -> np.ndarray:
 
 
 def land_fraction(lon_c, lat_c, dlon, dlat, sub=SUBSAMPLE) -> np.ndarray:
-    """Fraction of ``sub`` x ``sub`` points of each cell that global-land-mask calls land,
-    shape (nx, ny)."""
+    """Fraction of ``sub`` x ``sub`` points of each cell (at the centres of equal
+    sub-cells in longitude and latitude) that global-land-mask calls land, shape (nx, ny);
+    a few rows of cells at a time."""
     from global_land_mask import globe
     off = (np.arange(sub) + 0.5) / sub - 0.5
     lon = (lon_c[:, None] + off[None, :] * dlon).ravel()
-    lat = (lat_c[:, None] + off[None, :] * dlat).ravel()
-    LON, LAT = np.meshgrid(lon, lat, indexing="ij")
-    LON = (LON + 180.0) % 360.0 - 180.0
-    land = globe.is_land(LAT, LON).astype(float)
+    lon = (lon + 180.0) % 360.0 - 180.0
     nx, ny = len(lon_c), len(lat_c)
-    return land.reshape(nx, sub, ny, sub).mean(axis=(1, 3))
+    out = np.empty((nx, ny))
+    rows = max(1, CHUNK // (len(lon) * sub))
+    for j0 in range(0, ny, rows):
+        lat_j = lat_c[j0:j0 + rows]
+        lat = (lat_j[:, None] + off[None, :] * dlat).ravel()
+        LON, LAT = np.meshgrid(lon, lat, indexing="ij")
+        land = globe.is_land(LAT, LON).astype(float)
+        out[:, j0:j0 + rows] = land.reshape(nx, sub, len(lat_j), sub).mean(axis=(1, 3))
+    return out
+
+
+def cell_area(lat_min: float, dlon: float, dlat: float, nx: int, ny: int) -> np.ndarray:
+    """Area (m2) of the cells of a regular longitude-latitude grid on the model's sphere
+    (:data:`taichi_ice.config.EARTH_RADIUS`): R^2 dlon (sin lat_n - sin lat_s), dlon in
+    radians, the same in every column; (nx, ny)."""
+    edges = np.radians(lat_min + np.arange(ny + 1) * dlat)
+    row = EARTH_RADIUS ** 2 * math.radians(dlon) * np.diff(np.sin(edges))
+    return np.broadcast_to(row, (nx, ny)).copy()
 
 
 def fill_from_nearest(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -160,9 +180,13 @@ def connected(water: np.ndarray, seeds: np.ndarray) -> np.ndarray:
 class LonLatGeography:
     """Cell centres, land, depth and the open boundary of a lonlat case.
 
-    Attributes: ``lon`` (nx,), ``lat`` (ny,) cell centres; ``land`` (nx, ny) int 1 on land;
-    ``depth`` (nx, ny) m (0 on land); ``open_cells`` (nx, ny) bool; ``lat0`` the latitude
-    of the x-scale; ``dxc`` (ny) and ``dxv`` (ny + 1) true x-lengths (m); ``fc``, ``fv``.
+    Attributes: ``lon`` (nx,), ``lat`` (ny,) cell centres; ``lon_bnds`` (nx, 2),
+    ``lat_bnds`` (ny, 2) their edges; ``land_fraction`` (nx, ny) the coastline's
+    (:func:`land_fraction`); ``land`` (nx, ny) int 1 on land: where that fraction is above
+    :data:`LAND_THRESHOLD`, and the flats and enclosed water below; ``cell_area`` (nx, ny)
+    m2 (:func:`cell_area`); ``depth`` (nx, ny) m (0 on land); ``open_cells`` (nx, ny)
+    bool; ``lat0`` the latitude of the x-scale; ``dxc`` (ny) and ``dxv`` (ny + 1) true
+    x-lengths (m); ``fc``, ``fv``.
     """
 
     def __init__(self, cfg: dict):
@@ -174,7 +198,13 @@ class LonLatGeography:
         self.lat = centres(d["lat_min"], g["dlat"], ny)
         self.lat_min, self.lat0 = d["lat_min"], 0.5 * (d["lat_min"] + d["lat_max"])
         self.dlon, self.dlat = g["dlon"], g["dlat"]
-        water = land_fraction(self.lon, self.lat, g["dlon"], g["dlat"]) <= 0.5
+        lon_e = d["lon_min"] + np.arange(nx + 1) * g["dlon"]
+        lat_e = d["lat_min"] + np.arange(ny + 1) * g["dlat"]
+        self.lon_bnds = np.stack([lon_e[:-1], lon_e[1:]], axis=-1)
+        self.lat_bnds = np.stack([lat_e[:-1], lat_e[1:]], axis=-1)
+        self.cell_area = cell_area(d["lat_min"], g["dlon"], g["dlat"], nx, ny)
+        self.land_fraction = land_fraction(self.lon, self.lat, g["dlon"], g["dlat"])
+        water = self.land_fraction <= LAND_THRESHOLD
         if oc["bathymetry"]:
             lon, lat, depth = read_bathymetry(oc["bathymetry"])
             depth = interpolate_depth(lon, lat, depth, self.lon, self.lat,

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .config import EARTH_RADIUS
 from .records import Layout, RecordStream, Writer
 
 REFERENCES = ("Wang R., Ji S., Yue Q.: Modified PIC method for numerical simulation of sea "
@@ -308,30 +309,84 @@ def position_attrs(model, what: str) -> dict:
 
 def static_fields(model) -> dict:
     """Time-independent variables of ``fields.nc``: ``land_mask`` for every case, ``depth``
-    with the tide model, and on the Arctic grid 2-D ``lon``, ``lat`` and the ``crs`` grid
-    mapping.  Each entry is (dims, values, attrs)."""
+    with the tide model.  On the lonlat and Arctic grids, whose cells differ in area, also
+    ``land_fraction`` (the 1 km coastline's share of each cell, of which ``land_mask`` is
+    the cells above one half), ``cell_area`` (m2, named by every field's
+    ``cell_measures``) and CF cell bounds: on a lonlat grid ``lon_bnds``, ``lat_bnds`` of
+    the axes; on the Arctic grid ``x_bnds``, ``y_bnds`` and the 2-D ``lon``, ``lat`` with
+    their corners ``lon_bnds``, ``lat_bnds`` (y, x, vertices), and the ``crs`` grid
+    mapping.  A basin has none of these: its cells are equal dx dy rectangles, wholly land
+    or water as the case sets them (``land_mask``).  Each entry is (dims, values, attrs)."""
     dims = dims_of(model)
+    kind = model.cfg["domain"]["kind"]
     out = {"land_mask": (dims, model.land_mask.T.astype(np.int8),
                          {"units": "1", "long_name": "land mask: 1 on land, 0 water",
                           "standard_name": "land_binary_mask",
                           "flag_values": np.array([0, 1], np.int8),
                           "flag_meanings": "water land"})}
+    geo = model.geography
+    if kind in ("arctic", "lonlat"):
+        out["land_fraction"] = (dims, geo.land_fraction.T, {
+            "units": "1", "long_name": "fraction of the cell that is land in the 1 km GLOBE "
+                                       "land/ocean mask (global-land-mask)",
+            "standard_name": "land_area_fraction", "comment": LAND_FRACTION_COMMENT[kind]})
     if model.tide is not None:
         out["depth"] = (dims, model.tide.depth_np.T,
                         {"units": "m", "long_name": "still-water depth of the tide model "
                                                     "(0 on land)",
                          "standard_name": "sea_floor_depth_below_mean_sea_level"})
-    if model.cfg["domain"]["kind"] == "arctic":
-        geo = model.geography
+    if kind in ("arctic", "lonlat"):
+        for a in out.values():
+            a[2]["cell_measures"] = "area: cell_area"
+        out["cell_area"] = (dims, geo.cell_area.T, {
+            "units": "m2", "standard_name": "cell_area",
+            "long_name": CELL_AREA_LONG_NAME[kind]})
+    if kind == "lonlat":
+        out["lon_bnds"] = (("lon", "bnds"), geo.lon_bnds, {})
+        out["lat_bnds"] = (("lat", "bnds"), geo.lat_bnds, {})
+    if kind == "arctic":
+        bounds = geo.bounds()
+        out["x_bnds"] = (("x", "bnds"), bounds["x_bnds"], {})
+        out["y_bnds"] = (("y", "bnds"), bounds["y_bnds"], {})
         out["lon"] = (("y", "x"), geo.lon.T, {"units": "degrees_east", "long_name": "longitude",
-                                              "standard_name": "longitude"})
+                                              "standard_name": "longitude",
+                                              "bounds": "lon_bnds"})
         out["lat"] = (("y", "x"), geo.lat.T, {"units": "degrees_north", "long_name": "latitude",
-                                              "standard_name": "latitude"})
+                                              "standard_name": "latitude",
+                                              "bounds": "lat_bnds"})
+        for name in ("lon_bnds", "lat_bnds"):          # corners counter-clockwise
+            out[name] = (("y", "x", "vertices"), bounds[name].transpose(1, 0, 2), {})
         out["crs"] = ((), np.int32(0), crs_attrs())
-        for name in ("land_mask", "depth"):
+        for name in ("land_mask", "land_fraction", "depth", "cell_area"):
             if name in out:
                 out[name][2]["grid_mapping"] = "crs"
     return out
+
+
+LAND_FRACTION_COMMENT = {
+    "arctic": "the share of points about 1 km apart (at least 5 x 5 a cell) that fall on "
+              "land; land_mask is 1 where it is above 0.5 (taichi_ice.arctic.land_fraction)",
+    "lonlat": "the share of 5 x 5 points in each cell that fall on land; land_mask is 1 "
+              "where it is above 0.5, and also on tidal flats shallower than "
+              "ocean.dry_depth and on water not joined to the open boundary "
+              "(taichi_ice.geo.land_fraction)",
+}
+CELL_AREA_LONG_NAME = {
+    "arctic": "area of the cell on the WGS 84 ellipsoid",
+    "lonlat": f"area of the cell on the model's sphere (radius {EARTH_RADIUS:g} m)",
+}
+
+
+def field_attrs(model, name: str, static: dict) -> dict:
+    """A time-dependent variable's attributes in ``fields.nc``: :func:`var_attrs`, the 2-D
+    ``lat lon`` as its coordinates on the Arctic grid, and ``cell_measures`` where the
+    static fields have a ``cell_area``."""
+    a = var_attrs(model, FIELD_VARS[name])
+    if model.cfg["domain"]["kind"] == "arctic":
+        a["coordinates"] = "lat lon"
+    if "cell_area" in static:
+        a["cell_measures"] = "area: cell_area"
+    return a
 
 
 def axes(model) -> dict:
@@ -357,11 +412,15 @@ AXIS_ATTRS = {
 
 def axis_attrs(model, name: str) -> dict:
     """A grid axis' attributes: :data:`AXIS_ATTRS`, but a basin's x and y are metres on an
-    idealised plane, not projection coordinates."""
+    idealised plane, not projection coordinates; on the lonlat and Arctic grids an axis
+    names its cell bounds (``<name>_bnds``, :func:`static_fields`)."""
     a = dict(AXIS_ATTRS[name])
-    if model.cfg["domain"]["kind"] == "basin":
+    kind = model.cfg["domain"]["kind"]
+    if kind == "basin":
         del a["standard_name"]
         a["long_name"] += " from the basin's south-west corner"
+    else:
+        a["bounds"] = f"{name}_bnds"
     return a
 
 
@@ -420,18 +479,40 @@ class FieldLayout(Layout):
                 raise ValueError(f"{path}: no variable {k} of shape {self.shape}; it is not "
                                  "the output of this run")
 
-    def create(self, nc, attrs: dict) -> None:
+    def static_in(self, first: bool) -> dict:
+        """The static fields a file holds: all in the series' first file (record 0, or
+        the combined ``fields.nc``); a later record file leaves out those that are a
+        grid's worth of values and no field's coordinate -- ``land_fraction``,
+        ``cell_area`` and the Arctic grid's corners, 10 values a cell, which tripled
+        an Arctic record -- and names ``cell_area`` in ``external_variables`` (CF 2.6.3)."""
+        if first:
+            return self.static
+        grid = set(self.dims)
+        return {k: v for k, v in self.static.items()
+                if not (grid <= set(v[0]) and k not in ("lon", "lat", "land_mask", "depth"))}
+
+    def create(self, nc, attrs: dict, first: bool = True) -> None:
+        static = self.static_in(first)
+        gone = [k for k in self.static if k not in static]
+        if "cell_area" in gone:
+            attrs = {**attrs, "external_variables": "cell_area"}
         nc.setncatts(attrs)
         nc.createDimension("time", None)
         for name in self.dims:
             nc.createDimension(name, len(self.axes[name]))
+        for dims, vals, _ in static.values():     # the bounds' bnds, vertices
+            for name, n in zip(dims, np.shape(vals)):
+                if name not in nc.dimensions:
+                    nc.createDimension(name, n)
         for name in self.dims:
             var = nc.createVariable(name, "f8", (name,))
             var.setncatts(axis_attrs(self.model, name))
             var[:] = self.axes[name]
         t = nc.createVariable("time", "f8", ("time",))
         t.setncatts(self.time_attrs)
-        for name, (dims, vals, vattrs) in self.static.items():
+        for name, (dims, vals, vattrs) in static.items():
+            if vattrs.get("bounds") in gone:
+                vattrs = {k: v for k, v in vattrs.items() if k != "bounds"}
             var = nc.createVariable(name, np.asarray(vals).dtype, dims, zlib=bool(dims),
                                     complevel=COMPLEVEL, shuffle=True)
             var.setncatts({**vattrs, "coordinates": "lat lon"}
@@ -443,10 +524,7 @@ class FieldLayout(Layout):
             var = nc.createVariable(name, "f4" if name in SINGLE else "f8",
                                     ("time",) + self.dims, zlib=COMPLEVEL > 0,
                                     complevel=COMPLEVEL, shuffle=True, chunksizes=chunks)
-            a = var_attrs(self.model, FIELD_VARS[name])
-            if self.geographic:
-                a["coordinates"] = "lat lon"
-            var.setncatts(a)
+            var.setncatts(field_attrs(self.model, name, self.static))
         for name in self.scalars:
             var = nc.createVariable(name, SOLVER_DTYPES[name], ("time",))
             var.setncatts(_attrs(SOLVER_VARS[name]))
@@ -552,8 +630,7 @@ class FieldSeries(_Series):
                  for k in lay.names}
         data = {k: (dims, np.stack([r[k] for r in recs]).astype(
                     "f4" if k in SINGLE else "f8") if recs else empty[k],
-                    var_attrs(self.model, FIELD_VARS[k]) | (
-                        {"coordinates": "lat lon"} if lay.geographic else {}))
+                    field_attrs(self.model, k, lay.static))
                 for k in lay.names}
         data.update({k: (("time",), np.asarray([r[k] for r in recs], dtype=SOLVER_DTYPES[k]),
                          _attrs(SOLVER_VARS[k])) for k in lay.scalars})
@@ -605,7 +682,7 @@ class TrackLayout(Layout):
         t = np.asarray(nc["time"][:], float)               # (trajectory, obs)
         return t[0] if len(t) else np.zeros(t.shape[1])
 
-    def create(self, nc, attrs: dict) -> None:
+    def create(self, nc, attrs: dict, first: bool = True) -> None:
         nc.setncatts({**attrs, "featureType": "trajectory"})
         nc.createDimension("trajectory", self.n)
         nc.createDimension("obs", None)

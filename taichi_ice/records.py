@@ -17,8 +17,10 @@ rename), then removes the record files; a kill in between leaves record files th
 base already holds, which :meth:`RecordStream.__init__` recognises by their index.
 
 While a run is going (or after a kill), ``xr.open_mfdataset("RUN/records/fields_*.nc",
-data_vars="minimal")`` opens its fields; :func:`taichi_ice.open_run` opens base and
-records together.
+combine="nested", concat_dim="time", data_vars="minimal", coords="minimal",
+compat="override", join="override")`` opens its fields (a record after the first may leave
+static fields to it: ``Layout.create(first=False)``); :func:`taichi_ice.open_run` opens
+base and records together.
 """
 from __future__ import annotations
 
@@ -111,7 +113,9 @@ class Layout:
 
     dim = "time"
 
-    def create(self, nc, attrs: dict) -> None:
+    def create(self, nc, attrs: dict, first: bool = True) -> None:
+        """Make the file's structure; ``first`` False for a record file after the
+        series' first file, which may leave out what that file holds once for all."""
         raise NotImplementedError
 
     def put(self, nc, k: int, rec: dict) -> None:
@@ -220,8 +224,10 @@ class RecordStream:
         path = record_path(self.out, self.stem, self.count)
         path.parent.mkdir(parents=True, exist_ok=True)
 
+        first = self.count == 0     # later records lie after record 0 or the base
+
         def fill(nc):
-            self.layout.create(nc, self.attrs)
+            self.layout.create(nc, self.attrs, first=first)
             self.layout.put(nc, 0, rec)
         write_new(path, fill)
         self.count += 1

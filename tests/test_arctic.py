@@ -1,5 +1,6 @@
 """The Arctic case (cases/arctic.toml): a simulated day at 25 km on the CPU, the land mask
-at known places, no particle on land, and the particle count of the 2.5 km grid."""
+at known places, the land fraction, cell areas and bounds of fields.nc, no particle on
+land, and the particle count of the 2.5 km grid."""
 from pathlib import Path
 
 import numpy as np
@@ -13,10 +14,13 @@ from taichi_ice.simulation import Simulation
 
 CASE = Path(__file__).resolve().parents[1] / "cases" / "arctic.toml"
 
-# (name, lon, lat, land?) -- points well inside land or sea at 25 km
+# (name, lon, lat, land?) -- points well inside land or sea at 25 km, and cells the
+# centre-point mask before issue 18 got wrong: central Spitsbergen (88 % land, its centre
+# in a fjord) and Zhokhov Island (77 km2, 12 % of the cell its centre falls on)
 PLACES = [("Greenland interior", -40.0, 72.0, 1), ("North Pole", 0.0, 90.0, 0),
           ("Svalbard (Spitsbergen)", 16.0, 78.7, 1), ("Fram Strait", 0.0, 79.0, 0),
-          ("Beaufort Sea", -145.0, 75.0, 0), ("Siberia", 100.0, 65.0, 1)]
+          ("Beaufort Sea", -145.0, 75.0, 0), ("Siberia", 100.0, 65.0, 1),
+          ("central Spitsbergen", 17.0, 78.5, 1), ("Zhokhov Island", 152.8, 76.15, 0)]
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +56,44 @@ def test_land_mask_at_known_places(day_run):
         # about half land over this square, as the geography says (GLOBE at 1 km)
         frac = float(ds["land_mask"].mean())
         assert 0.4 < frac < 0.6, frac
+
+
+def test_land_fraction_cell_area_and_bounds_in_fields(day_run):
+    """fields.nc has the land fraction (the mask is it above one half), the cells' true
+    area (summing to the WGS 84 area of the square, by pyproj.Geod) and CF bounds: x/y
+    edges and the corners' lon/lat, counter-clockwise; every field names cell_area."""
+    from test_arctic_geo import _geodesic_area
+    _, sim, out = day_run
+    with xr.open_dataset(out / "fields.nc") as ds:
+        frac, mask = ds["land_fraction"].values, ds["land_mask"].values
+        assert ds["land_fraction"].attrs["standard_name"] == "land_area_fraction"
+        assert ds["land_fraction"].attrs["units"] == "1" and 0 <= frac.min() < frac.max() <= 1
+        np.testing.assert_array_equal(mask, (frac > 0.5).astype(mask.dtype))
+        np.testing.assert_array_equal(frac, sim.model.geography.land_fraction.T)
+        area = ds["cell_area"]
+        assert area.attrs["standard_name"] == "cell_area" and area.attrs["units"] == "m2"
+        assert area.dims == ("y", "x") and area.attrs["grid_mapping"] == "crs"
+        lx = ds.sizes["x"] * 25e3
+        assert float(area.sum()) == pytest.approx(_geodesic_area(-3.2e6, -3.2e6, lx, lx),
+                                                  rel=1e-9)
+        for name in ("thickness", "concentration", "u", "land_mask", "land_fraction"):
+            assert ds[name].attrs["cell_measures"] == "area: cell_area", name
+        for axis in ("x", "y"):
+            assert ds[axis].attrs["bounds"] == f"{axis}_bnds"
+            b = ds[f"{axis}_bnds"].values
+            np.testing.assert_allclose(b.mean(axis=1), ds[axis].values, rtol=0, atol=1e-6)
+            np.testing.assert_array_equal(b[1:, 0], b[:-1, 1])          # contiguous
+        assert ds["lon"].attrs["bounds"] == "lon_bnds"
+        assert ds["lon_bnds"].dims == ("y", "x", "vertices")
+        j, i = _cell(ds, 17.0, 78.5)
+        x0, x1 = ds["x_bnds"].values[i]
+        y0, y1 = ds["y_bnds"].values[j]
+        lon, lat = arctic.lonlat([x0, x1, x1, x0], [y0, y0, y1, y1])     # counter-clockwise
+        np.testing.assert_allclose(ds["lon_bnds"].values[j, i], lon, atol=1e-9)
+        np.testing.assert_allclose(ds["lat_bnds"].values[j, i], lat, atol=1e-9)
+        # the ice sums a user would take: ice area = sum(concentration * cell_area)
+        ice = float((ds["concentration"].isel(time=0) * area).sum()) / 1e12
+        assert 14.0 < ice < 15.0, ice     # million km2 (14.49; March's observed ~15)
 
 
 def test_no_particle_on_land_and_mass_conserved(day_run):

@@ -1,8 +1,9 @@
 """CF-1.8 output and its writers: the tide model's files pass the CF checker (cfchecker,
 with UDUNITS-2; the basin, lonlat and Arctic files are checked by test_restart, test_bohai
-and test_arctic on the runs they make, with tests/cfcheck.py); fields.nc and tracks.nc
-are written a whole file per record (each readable at once, even under SIGKILL), combined
-at the end, and continue an earlier run from a given time (keep_until)."""
+and test_arctic on the runs they make, with tests/cfcheck.py); a lonlat grid's land
+fraction, cell areas and bounds; fields.nc and tracks.nc are written a whole file per
+record (each readable at once, even under SIGKILL), combined at the end, and continue an
+earlier run from a given time (keep_until)."""
 import os
 import signal
 import subprocess
@@ -62,6 +63,21 @@ def fake_model(nx=12, ny=8, n=30, seed=0):
     return SimpleNamespace(cfg=cfg, grid=grid, ice_enabled=True, tide=None, start=None,
                            geography=None, land_mask=np.zeros((nx, ny), np.int32),
                            particles=FakeParticles(), time=0.0, state=state)
+
+
+def lonlat_model(overrides=()):
+    """What FieldSeries reads of a model on a lonlat grid, without Taichi: the Bohai
+    case's 0.1 degree grid and coastline, no tide, bathymetry or forcing files."""
+    from taichi_ice.geo import LonLatGeography
+    cfg = load_case(CASES / "bohai.toml", ["tide.enabled=false", "ocean.bathymetry=''",
+                                           "ice.file=''", "wind.file=''", "output.series=''",
+                                           *overrides])
+    geo = LonLatGeography(cfg)
+    nx, ny = geo.land.shape
+    grid = SimpleNamespace(x_centres=lambda: np.arange(nx) + 0.5,
+                           y_centres=lambda: np.arange(ny) + 0.5, x_origin=0.0, y_origin=0.0)
+    return SimpleNamespace(cfg=cfg, grid=grid, ice_enabled=True, tide=None, start=None,
+                           geography=geo, land_mask=geo.land, particles=None, time=0.0)
 
 
 def snap(model, t):
@@ -161,6 +177,104 @@ def test_record_files_are_cf_files_of_their_own(tmp_path, cf):
         clean(record_files(tmp_path, stem)[1][1])
     clean(fs.finish())
     clean(ts.finish())
+
+
+def test_lonlat_fields_have_land_fraction_cell_area_and_bounds(tmp_path, cf):
+    """On a lonlat grid fields.nc has the coastline's land fraction (the mask is it above
+    one half, without the tide's extra land), each cell's area on the model's sphere --
+    summing to the analytic area of the band, 2 pi R^2 (sin b - sin a) x span / 360 --,
+    lon/lat bounds, and cell_measures on every field; it and its record files are
+    CF-clean."""
+    import math
+
+    from taichi_ice.config import EARTH_RADIUS
+    from taichi_ice.output import FieldSeries
+    from taichi_ice.records import record_files
+    m = lonlat_model()
+    attrs = {"Conventions": "CF-1.8", "title": "t", "history": "h", "source": "s",
+             "references": "r"}
+    fs = FieldSeries(m, tmp_path, attrs)
+    ny, nx = len(m.geography.lat), len(m.geography.lon)
+    for k in range(2):
+        fs.append(600.0 * k, {key: np.full((ny, nx), 1.0 + k) for key in fs.names})
+    def clean(path):
+        msgs = cf(path)
+        assert not (msgs["FATAL"] or msgs["ERROR"] or msgs["WARN"]), (path.name, msgs)
+    later = record_files(tmp_path, "fields")[1][1]
+    clean(later)
+    # a later record leaves the grid's worth of static values to record 0, naming its
+    # cell_area as an external variable; read together they have them all
+    with xr.open_dataset(later) as one:
+        assert "land_fraction" not in one and "cell_area" not in one
+        assert one.attrs["external_variables"] == "cell_area"
+        assert one["thickness"].attrs["cell_measures"] == "area: cell_area"
+    from taichi_ice.result import open_fields
+    readme = dict(combine="nested", concat_dim="time", data_vars="minimal",
+                  coords="minimal", compat="override", join="override")   # README's
+    known = "use_new_combine_kwarg_defaults" in xr.get_options()      # xarray >= 2025.8
+    for new_defaults in ((False, True) if known else (None,)):
+        opts = {} if new_defaults is None else {"use_new_combine_kwarg_defaults": new_defaults}
+        with xr.set_options(**opts), \
+                xr.open_mfdataset(str(tmp_path / "records" / "fields_*.nc"), **readme) as live, \
+                open_fields(tmp_path) as api:
+            for ds in (live, api):
+                assert ds.sizes["time"] == 2 and ds["cell_area"].dims == ("lat", "lon")
+                assert float(ds["land_fraction"].mean()) > 0
+                assert ds.attrs.get("external_variables") is None
+    clean(fs.finish())
+    with xr.open_dataset(tmp_path / "fields.nc") as ds:
+        assert "external_variables" not in ds.attrs
+        frac, mask = ds["land_fraction"].values, ds["land_mask"].values
+        assert ds["land_fraction"].attrs["standard_name"] == "land_area_fraction"
+        assert ds["land_fraction"].dims == ("lat", "lon") and 0 < frac.mean() < 1
+        np.testing.assert_array_equal(mask, (frac > 0.5).astype(mask.dtype))
+        area = ds["cell_area"]
+        assert area.attrs == {"units": "m2", "standard_name": "cell_area",
+                              "long_name": area.attrs["long_name"]}
+        band = 2 * math.pi * EARTH_RADIUS ** 2 * (math.sin(math.radians(41.0))
+                                                 - math.sin(math.radians(37.0))) * 8.0 / 360.0
+        assert float(area.sum()) == pytest.approx(band, rel=1e-12)
+        row = 2 * math.pi * EARTH_RADIUS ** 2 * (math.sin(math.radians(37.1))
+                                                - math.sin(math.radians(37.0))) / 3600.0
+        np.testing.assert_allclose(area.values[0], row, rtol=1e-12)    # 0.1 x 0.1 degree
+        for name in ("thickness", "concentration", "land_mask", "land_fraction"):
+            assert ds[name].attrs["cell_measures"] == "area: cell_area", name
+        for axis, lo, hi in (("lon", 117.5, 125.5), ("lat", 37.0, 41.0)):
+            assert ds[axis].attrs["bounds"] == f"{axis}_bnds"
+            b = ds[f"{axis}_bnds"].values
+            assert b[0, 0] == lo and b[-1, 1] == pytest.approx(hi, abs=1e-9)
+            np.testing.assert_allclose(b.mean(axis=1), ds[axis].values, atol=1e-12)
+            np.testing.assert_array_equal(b[1:, 0], b[:-1, 1])
+    # the checkers look at the new variables: cell_area in metres is flagged by both,
+    # a bounds attribute naming no variable by cfchecker
+    import shutil
+
+    import netCDF4
+    bad = tmp_path / "bad.nc"
+    shutil.copy(tmp_path / "fields.nc", bad)
+    with netCDF4.Dataset(bad, "a") as nc:
+        nc["cell_area"].units = "m"
+        nc["lon"].bounds = "lon_edges"
+    found = " ".join(f"{where}: {text}" for cat in ("ERROR", "WARN")
+                     for where, text in cf(bad)[cat])
+    assert "cell_area" in found and (cf.name == "ioos" or "lon_edges" in found), found
+
+
+def test_lonlat_land_fraction_keeps_5x5_points():
+    """The lonlat coastline stays at 5 x 5 points a cell (the validated Bohai case), and
+    is the same processed a few rows at a time as all at once."""
+    from taichi_ice import geo
+    m = lonlat_model()
+    g = m.geography
+    np.testing.assert_allclose(g.land_fraction * 25, np.round(g.land_fraction * 25),
+                               rtol=0, atol=1e-12)
+    old = geo.CHUNK
+    try:
+        geo.CHUNK = 1000
+        again = geo.land_fraction(g.lon, g.lat, g.dlon, g.dlat)
+    finally:
+        geo.CHUNK = old
+    np.testing.assert_array_equal(again, g.land_fraction)
 
 
 def test_field_series_writes_the_chosen_variables(tmp_path):
