@@ -31,7 +31,7 @@ def load_case(case, overrides=None) -> dict:
 
 def run(case, overrides=None, arch: str = "cpu", out=None, fp: str | None = None,
         inputs: dict | None = None):
-    """Run a case to its end; returns a :class:`taichi_ice.result.RunResult`: ``.fields``,
+    """Run a case to its end; returns a :class:`taichi_ice.output.result.RunResult`: ``.fields``,
     ``.particles``, ``.tracks``, ``.series`` (by point name) and ``.summary``, with times
     decoded exactly as ``xr.open_dataset`` decodes the run's files.
 
@@ -50,8 +50,8 @@ def run(case, overrides=None, arch: str = "cpu", out=None, fp: str | None = None
     """
     from . import backend
     from .config import load_case as _load
-    from .inputs import materialised
-    from .simulation import Simulation
+    from .forcing.inputs import materialised
+    from .driver.simulation import Simulation
     with materialised(inputs, out) as extra:
         cfg = _load(case, _merged(overrides, extra))
         backend.init(arch, fp)
@@ -70,10 +70,11 @@ def _merged(overrides, extra: dict):
 def resume(run_dir, overrides=None, arch: str = "cpu", fp: str | None = None):
     """Continue the run in ``run_dir`` from its newest checkpoint to its ``time.duration``
     (``overrides=["time.duration=..."]`` extends it), as ``taichi-ice run --resume``;
-    returns its :class:`taichi_ice.result.RunResult`.  ``fp`` defaults to the checkpoint's
+    returns its :class:`taichi_ice.output.result.RunResult`.  ``fp`` defaults to the checkpoint's
     precision."""
-    from . import backend, checkpoint
-    from .simulation import Simulation
+    from . import backend
+    from .output import checkpoint
+    from .driver.simulation import Simulation
     found = checkpoint.latest(run_dir)
     backend.init(arch, fp or found[1]["fp"])
     return Simulation.resume(run_dir, overrides, found=found).run()
@@ -81,6 +82,6 @@ def resume(run_dir, overrides=None, arch: str = "cpu", fp: str | None = None):
 
 def open_run(run_dir, decode_times: bool = True):
     """The output of a run directory -- finished, going or killed -- as a
-    :class:`taichi_ice.result.RunResult` (files opened lazily; no Taichi needed)."""
-    from .result import open_run as _open
+    :class:`taichi_ice.output.result.RunResult` (files opened lazily; no Taichi needed)."""
+    from .output.result import open_run as _open
     return _open(run_dir, decode_times)

@@ -304,7 +304,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "method": Key(str, "jfnk", choices=("picard", "jfnk", "mevp", "aevp"),
                       doc="nonlinear solver of the momentum balance: picard = red-black "
                           "line sweeps; jfnk = Jacobian-free Newton-Krylov; mevp, aevp = "
-                          "modified / adaptive EVP (taichi_ice/solvers.py)"),
+                          "modified / adaptive EVP (taichi_ice/core/solvers.py)"),
         "jfnk_iterations": Key(int, 100, "", lo=1, hi=10000,
                                doc="most jfnk Newton steps per half-step"),
         "jfnk_krylov": Key(int, 30, "", lo=1, hi=500,
@@ -466,7 +466,7 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
 
     cfg: dict[str, dict[str, Any]] = {s: {k: v.default for k, v in keys.items()}
                                       for s, keys in SCHEMA.items()}
-    raw.pop("ensemble", None)       # the ensemble command's table (taichi_ice.ensemble)
+    raw.pop("ensemble", None)       # the ensemble command's table (taichi_ice.driver.ensemble)
     for section, table in raw.items():
         if section not in SCHEMA:
             raise ConfigError(f"{src}: unknown section '[{section}]'; allowed: "
@@ -557,7 +557,7 @@ def _coriolis_from_latitude(src: str, cfg: dict, given: set) -> None:
         raise ConfigError(f"{src}: key 'physics.latitude' is set, but a lonlat domain takes "
                           "its Coriolis parameter from each row's latitude; allowed: leave "
                           "it out")
-    from .geo import OMEGA
+    from .domain.lonlat import OMEGA
     f = 2.0 * OMEGA * math.sin(math.radians(ph["latitude"]))
     if ("physics", "coriolis") in given and not math.isclose(ph["coriolis"], f, rel_tol=1e-9,
                                                             abs_tol=1e-15):
@@ -592,7 +592,7 @@ def _check_consistency(src: str, cfg: dict) -> None:
     d, g, t, p = cfg["domain"], cfg["grid"], cfg["time"], cfg["particles"]
     chosen = [w.strip() for w in cfg["output"]["fields"].split(",") if w.strip()]
     if chosen:
-        from .output import FIELD_VARS
+        from .output.fields import FIELD_VARS
         bad = [w for w in chosen if w not in FIELD_VARS]
         if bad:
             raise ConfigError(f"{src}: key 'output.fields': unknown variable {bad[0]!r}; "
@@ -620,7 +620,7 @@ def _check_consistency(src: str, cfg: dict) -> None:
                 raise ConfigError(f"{src}: the domain reaches {axis} = {lo + length:g} m; allowed: "
                                   f"arctic.{axis}_min + domain.length_{axis} <= 6e6 (EPSG:3413)")
     start_datetime(cfg, src)
-    from .series import parse_points
+    from .output.points import parse_points
     parse_points(cfg["output"]["series"], src)
     tide = cfg["tide"]
     edges = [e.strip() for e in tide["open_boundary"].split(",") if e.strip()]
@@ -640,7 +640,7 @@ def _check_consistency(src: str, cfg: dict) -> None:
             key = "current.kind" if cfg["current"]["kind"] == "gyre" else key
             raise ConfigError(f"{src}: keys '{key}' and 'tide.enabled' both give the "
                               "current; allowed: one of them")
-        from .constituents import CONSTITUENTS
+        from .ocean.constituents import CONSTITUENTS
         names = [c.strip().lower() for c in tide["constituents"].split(",") if c.strip()]
         unknown = [c for c in names if c.upper() not in CONSTITUENTS]
         if tide["file"] and (not names or unknown):

@@ -13,8 +13,8 @@ import pytest
 import taichi as ti
 from scipy.special import erfc
 
-from taichi_ice.grid import Grid
-from taichi_ice.kernels import advection
+from taichi_ice.core.grid import Grid
+from taichi_ice.core.kernels import advection
 
 NX, NY, DX = 120, 4, 1000.0
 U, DT, STEPS = 0.5, 600.0, 100            # c = 0.3; the step moves 30 km

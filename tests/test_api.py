@@ -25,7 +25,7 @@ def test_run_api_in_memory(cpu_arch):
 def test_import_does_not_initialise_taichi():
     import subprocess
     import sys
-    code = ("import taichi_ice, taichi_ice.config, taichi_ice.analytic, sys; "
+    code = ("import taichi_ice, taichi_ice.config, taichi_ice.core.analytic, sys; "
             "assert 'taichi' not in sys.modules or not "
             "__import__('taichi').lang.impl.get_runtime().prog, 'initialised'")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

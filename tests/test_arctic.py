@@ -8,9 +8,9 @@ import pytest
 import xarray as xr
 
 from conftest import FIXED_SOLVE
-from taichi_ice import arctic
+from taichi_ice.domain import arctic
 from taichi_ice.config import load_case
-from taichi_ice.simulation import Simulation
+from taichi_ice.driver.simulation import Simulation
 
 CASE = Path(__file__).resolve().parents[1] / "cases" / "arctic.toml"
 
@@ -123,8 +123,8 @@ def test_pictures_of_the_run(day_run, capsys):
     particles' projected positions are placed back into the domain)."""
     _, _, out = day_run
     import matplotlib.image as mpimg
-    from taichi_ice.cli import main
-    from taichi_ice.splat import LAND, WATER
+    from taichi_ice.driver.cli import main
+    from taichi_ice.viz.splat import LAND, WATER
     (out / "particles_thickness.png").unlink()
     assert main(["render", str(out)]) == 0
     assert "particles_thickness.png" in capsys.readouterr().out
@@ -146,7 +146,7 @@ def test_pictures_of_the_run(day_run, capsys):
 def test_arctic_steps_on_every_backend(arch, fp_tol):
     """The land-aware kernels and the wind kernel on each backend: a coarse Arctic, a few
     steps; particles stay off land, masses stay put, the grid holds the ice."""
-    from taichi_ice.model import Model
+    from taichi_ice.core.model import Model
     cfg = load_case(CASE, FIXED_SOLVE + ["grid.dx=50000", "particles.per_cell=2",
                                          "time.dt=3600"])
     m = Model(cfg)
@@ -173,7 +173,7 @@ def test_a_2500_m_grid_with_5x5_per_cell_gives_about_1e8_particles():
 def test_a_domain_without_ice_is_a_one_line_error(tmp_path, capsys, cpu_arch):
     """A 200 km square inside Greenland: every cell is land; exit 2, one line, nothing
     written."""
-    from taichi_ice.cli import main
+    from taichi_ice.driver.cli import main
     X, Y = arctic.project(-40.0, 72.0)
     out = tmp_path / "run"
     code = main(["run", str(CASE), "--out", str(out), "--set", "domain.length_x=200000",

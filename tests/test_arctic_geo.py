@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from taichi_ice import arctic
+from taichi_ice.domain import arctic
 
 # the shipped grid at 25 km (the CI resolution): cells [x_min + i dx, x_min + (i + 1) dx]
 X_MIN, DX = -3.2e6, 25e3
@@ -335,7 +335,7 @@ def test_inflow_turns_toward_low_pressure():
 
 
 def test_taichi_fill_matches_numpy(arch, fp_tol):
-    from taichi_ice.grid import Grid
+    from taichi_ice.core.grid import Grid
     nx, ny, dx, dy, x_min, y_min = 24, 20, 150e3, 160e3, -2.5e6, -2.0e6
     g, w, t = Grid(nx, ny, dx, dy), arctic.ArcticWind(), 1.5e5
     w.fill(g, x_min, y_min, *w.centre(t))

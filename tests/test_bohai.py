@@ -16,7 +16,7 @@ CASE = ROOT / "cases" / "bohai.toml"
 
 @pytest.fixture(scope="module")
 def geo():
-    from taichi_ice.geo import LonLatGeography
+    from taichi_ice.domain.lonlat import LonLatGeography
     return LonLatGeography(load_case(CASE))
 
 
@@ -53,7 +53,7 @@ def test_geography_land_water_depth_metric(geo):
 def bohai_run(tmp_path_factory, cpu_module):
     """The case as shipped, 72 h (about 40 s here), with the tests' fixed solve (its own,
     jfnk to 1e-3: the command 38.5 s against 23.8 s; the two tests below run it)."""
-    from taichi_ice.simulation import Simulation
+    from taichi_ice.driver.simulation import Simulation
     out = tmp_path_factory.mktemp("bohai")
     cfg = load_case(CASE, FIXED_SOLVE)
     sim = Simulation(cfg, out)
@@ -63,7 +63,7 @@ def bohai_run(tmp_path_factory, cpu_module):
 
 def _default_solve(hours: float) -> dict:
     """The shipped case's first ``hours`` with its own solve: the solver's counters."""
-    from taichi_ice.model import Model
+    from taichi_ice.core.model import Model
     m = Model(load_case(CASE))
     assert (m.cfg["solver"]["method"], m.cfg["solver"]["tolerance"]) == ("jfnk", 1e-3)
     for _ in range(int(round(hours * 3600.0 / m.dt))):
@@ -125,7 +125,7 @@ def test_series_at_jz20_2(bohai_run):
         period = ds.attrs["ice_velocity_dominant_period_hours"]
         assert 11.0 < period < 13.5, period
         assert float(ds["ice_speed"].max()) > 0.1
-    from taichi_ice.series import dominant_period
+    from taichi_ice.output.points import dominant_period
     t = np.arange(0, 72 * 3600.0, 600.0)                        # the finder on a known signal
     u = 0.3 * np.cos(2 * np.pi * t / 44714.0) + 0.1 * np.cos(2 * np.pi * t / 86164.0)
     assert abs(dominant_period(t, u, 0.5 * u) - 44714.0) < 600.0
@@ -162,7 +162,7 @@ def test_tide_channel_case_from_the_cli(tmp_path, cpu_arch):
     with xr.open_dataset(out / "fields.nc") as ds:
         assert set(ds.data_vars) >= {"ssh", "u_ocean", "v_ocean", "land_mask", "depth"}
         assert "thickness" not in ds
-        from taichi_ice.tide_figures import channel_fit
+        from taichi_ice.viz.tide_figures import channel_fit
         fit = channel_fit(ds, load_case(ROOT / "cases" / "tide_channel.toml"))
     assert abs(fit["kL"] - 2.0) < 0.01
     assert np.max(np.abs(fit["model"] - fit["analytic"])) < 0.03 * fit["analytic"].max()
@@ -205,7 +205,7 @@ def test_bad_lonlat_and_tide_keys(change, words):
 
 
 def test_tide_constants_reader(tmp_path):
-    from taichi_ice.tide import read_constants
+    from taichi_ice.ocean.tide import read_constants
     good = tmp_path / "c.csv"
     good.write_text("# comment\nlon,lat,m2_amp_cm,m2_gphase_deg\n120.0,38.0,50.0,30.0\n")
     lon, lat, amp, ph = read_constants(str(good), ["m2"])
@@ -226,13 +226,13 @@ def test_tide_constants_must_reach_the_boundary(cpu_arch, tmp_path):
     far = tmp_path / "far.csv"
     far.write_text("lon,lat,m2_amp_cm,m2_gphase_deg,s2_amp_cm,s2_gphase_deg,k1_amp_cm,"
                    "k1_gphase_deg,o1_amp_cm,o1_gphase_deg\n150,10,1,1,1,1,1,1,1,1\n")
-    from taichi_ice.model import Model
+    from taichi_ice.core.model import Model
     with pytest.raises(ConfigError, match="no tidal constants within"):
         Model(load_case(_bohai_dict(tide={"file": str(far)})))
 
 
 def test_bathymetry_reader(tmp_path):
-    from taichi_ice.geo import interpolate_depth, read_bathymetry
+    from taichi_ice.domain.lonlat import interpolate_depth, read_bathymetry
     lon, lat, depth = read_bathymetry(str(ROOT / "cases" / "bohai" / "bathymetry_coherens.nc"))
     assert depth.shape == (97, 49) and np.nanmax(depth) == 82.0
     # a linear depth field is reproduced exactly, land filled from its water
@@ -287,7 +287,7 @@ def test_lonlat_ice_and_tide_on_every_backend(arch, tmp_path):
     kept, and on GPU backends (f32) within 1e-3 of the cpu f64 run."""
     pytest.importorskip("global_land_mask")      # absent on bare GPU machines
     from taichi_ice import backend
-    from taichi_ice.simulation import Simulation
+    from taichi_ice.driver.simulation import Simulation
     cfg = load_case({"domain": {"kind": "lonlat", "lon_min": 120.0, "lon_max": 122.0,
                                 "lat_min": 39.4, "lat_max": 41.0},
                      "grid": {"dlon": 0.1, "dlat": 0.1},

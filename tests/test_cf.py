@@ -26,7 +26,7 @@ CASES = ROOT / "cases"
 def tide_run(tmp_path_factory, cpu_module):
     """The tide model alone (the other kinds of run are checked where they are run
     anyway: the basin in test_restart, lonlat in test_bohai, Arctic in test_arctic)."""
-    from taichi_ice.simulation import Simulation
+    from taichi_ice.driver.simulation import Simulation
     d = tmp_path_factory.mktemp("tide")
     sim = Simulation(load_case(CASES / "tide_channel.toml",
                                ["time.duration=3577.1328", "tide.spinup=1788.5664",
@@ -68,7 +68,7 @@ def fake_model(nx=12, ny=8, n=30, seed=0):
 def lonlat_model(overrides=()):
     """What FieldSeries reads of a model on a lonlat grid, without Taichi: the Bohai
     case's 0.1 degree grid and coastline, no tide, bathymetry or forcing files."""
-    from taichi_ice.geo import LonLatGeography
+    from taichi_ice.domain.lonlat import LonLatGeography
     cfg = load_case(CASES / "bohai.toml", ["tide.enabled=false", "ocean.bathymetry=''",
                                            "ice.file=''", "wind.file=''", "output.series=''",
                                            *overrides])
@@ -81,20 +81,20 @@ def lonlat_model(overrides=()):
 
 
 def snap(model, t):
-    from taichi_ice.output import ICE_FIELDS
+    from taichi_ice.output.fields import ICE_FIELDS
     nx, ny = len(model.grid.x_centres()), len(model.grid.y_centres())
     return {k: np.full((ny, nx), t + i) for i, k in enumerate(ICE_FIELDS)}
 
 
 def _fields(d, **kw):
-    from taichi_ice.result import open_fields
+    from taichi_ice.output.result import open_fields
     with open_fields(d, decode_times=False, **kw) as ds:
         return ds.load()
 
 
 def test_field_series_writes_a_file_per_record_and_continues_from_keep_until(tmp_path):
-    from taichi_ice.output import FieldSeries
-    from taichi_ice.records import record_files
+    from taichi_ice.output.fields import FieldSeries
+    from taichi_ice.output.records import record_files
     m = fake_model()
     fs = FieldSeries(m, tmp_path, {"title": "t", "history": "first run"})
     stamps = []
@@ -161,8 +161,8 @@ def test_field_series_writes_a_file_per_record_and_continues_from_keep_until(tmp
 def test_record_files_are_cf_files_of_their_own(tmp_path, cf):
     """A record file, read alone (a run going, or killed), passes the checker as the
     combined file does."""
-    from taichi_ice.output import FieldSeries, TrackSeries
-    from taichi_ice.records import record_files
+    from taichi_ice.output.fields import FieldSeries, TrackSeries
+    from taichi_ice.output.records import record_files
     m = fake_model(n=20)
     attrs = {"Conventions": "CF-1.8", "title": "t", "history": "h", "source": "s",
              "references": "r"}
@@ -188,8 +188,8 @@ def test_lonlat_fields_have_land_fraction_cell_area_and_bounds(tmp_path, cf):
     import math
 
     from taichi_ice.config import EARTH_RADIUS
-    from taichi_ice.output import FieldSeries
-    from taichi_ice.records import record_files
+    from taichi_ice.output.fields import FieldSeries
+    from taichi_ice.output.records import record_files
     m = lonlat_model()
     attrs = {"Conventions": "CF-1.8", "title": "t", "history": "h", "source": "s",
              "references": "r"}
@@ -208,7 +208,7 @@ def test_lonlat_fields_have_land_fraction_cell_area_and_bounds(tmp_path, cf):
         assert "land_fraction" not in one and "cell_area" not in one
         assert one.attrs["external_variables"] == "cell_area"
         assert one["thickness"].attrs["cell_measures"] == "area: cell_area"
-    from taichi_ice.result import open_fields
+    from taichi_ice.output.result import open_fields
     readme = dict(combine="nested", concat_dim="time", data_vars="minimal",
                   coords="minimal", compat="override", join="override")   # README's
     known = "use_new_combine_kwarg_defaults" in xr.get_options()      # xarray >= 2025.8
@@ -263,7 +263,7 @@ def test_lonlat_fields_have_land_fraction_cell_area_and_bounds(tmp_path, cf):
 def test_lonlat_land_fraction_keeps_5x5_points():
     """The lonlat coastline stays at 5 x 5 points a cell (the validated Bohai case), and
     is the same processed a few rows at a time as all at once."""
-    from taichi_ice import geo
+    from taichi_ice.domain import lonlat as geo
     m = lonlat_model()
     g = m.geography
     np.testing.assert_allclose(g.land_fraction * 25, np.round(g.land_fraction * 25),
@@ -279,7 +279,7 @@ def test_lonlat_land_fraction_keeps_5x5_points():
 
 def test_field_series_writes_the_chosen_variables(tmp_path):
     from taichi_ice.config import ConfigError
-    from taichi_ice.output import FieldSeries, field_names
+    from taichi_ice.output.fields import FieldSeries, field_names
     m = fake_model()
     names = field_names(m, " u, thickness ")
     assert names == ("thickness", "u")                 # the file's order
@@ -296,7 +296,7 @@ def test_field_series_writes_the_chosen_variables(tmp_path):
 
 
 def test_track_series_writes_a_file_per_record_and_continues_from_keep_until(tmp_path, cf):
-    from taichi_ice.output import TrackSeries
+    from taichi_ice.output.fields import TrackSeries
     m = fake_model(n=30)
     attrs = {"Conventions": "CF-1.8", "title": "t", "history": "first run"}
     ts = TrackSeries(m, tmp_path, attrs)
@@ -304,7 +304,7 @@ def test_track_series_writes_a_file_per_record_and_continues_from_keep_until(tmp
         m.state["t"] = 10.0 * k
         ts.append(10.0 * k)
         assert not list(tmp_path.rglob("*.tmp"))
-    from taichi_ice.result import _open_series, stream_paths
+    from taichi_ice.output.result import _open_series, stream_paths
     with _open_series(stream_paths(tmp_path, "tracks"), "obs") as ds:
         assert ds.sizes["obs"] == 5 and ds.sizes["trajectory"] == 30
         assert ds["mass"].dims == ("trajectory",)
@@ -342,7 +342,7 @@ CHILD = """
 import sys
 sys.path.insert(0, {tests!r})
 from test_cf import fake_model, snap
-from taichi_ice.output import FieldSeries, TrackSeries
+from taichi_ice.output.fields import FieldSeries, TrackSeries
 m = fake_model(nx=200, ny=150, n=10000)
 fs = FieldSeries(m, {out!r}, {{"title": "t"}})
 ts = TrackSeries(m, {out!r}, {{"title": "t"}})
@@ -356,8 +356,8 @@ for k in range(100000):
 def test_sigkill_at_any_moment_leaves_whole_files(tmp_path):
     """A writer killed with SIGKILL in the middle of its appends, three times: every record
     file opens, the records are consecutive, and a resumed writer combines them."""
-    from taichi_ice.output import FieldSeries, TrackSeries
-    from taichi_ice.result import open_run
+    from taichi_ice.output.fields import FieldSeries, TrackSeries
+    from taichi_ice.output.result import open_run
     code = CHILD.format(tests=str(ROOT / "tests"), out=str(tmp_path))
     env = dict(os.environ,
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))

@@ -21,7 +21,7 @@ def cli(*args, cwd):
 def cli_inprocess(*args, cwd, capsys, monkeypatch):
     """The same entry point in this process (bad inputs never reach Taichi): returns
     (exit code, stderr)."""
-    from taichi_ice.cli import main
+    from taichi_ice.driver.cli import main
     monkeypatch.chdir(cwd)
     try:
         code = main(list(args))
@@ -190,7 +190,7 @@ def test_warnings_are_held_back_behind_the_one_line(code, capsys, monkeypatch):
     one line (no source excerpt)."""
     import numpy as np
 
-    from taichi_ice import cli
+    from taichi_ice.driver import cli
 
     def command(args):
         for _ in range(3):                       # the same warning thrice: one line

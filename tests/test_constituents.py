@@ -1,4 +1,4 @@
-"""Tests of taichi_ice.constituents against references outside the module:
+"""Tests of taichi_ice.ocean.constituents against references outside the module:
 
 * speeds against the time derivative of the arguments (finite differences);
 * spring tides at dated new and full moons (eclipses, so the dates are exact);
@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 import pytest
 
-from taichi_ice import constituents as tc
+from taichi_ice.ocean import constituents as tc
 
 UTC = dt.timezone.utc
 NAMES = list(tc.CONSTITUENTS)

@@ -1,4 +1,4 @@
-"""Ensembles on Dask (taichi_ice.ensemble): the [ensemble] table, a 4-member ensemble on a
+"""Ensembles on Dask (taichi_ice.driver.ensemble): the [ensemble] table, a 4-member ensemble on a
 2-worker LocalCluster (bit for bit against the same override runs alone), failures, a
 worker killed during a member, and a rerun that skips what is done."""
 import json
@@ -16,9 +16,9 @@ import xarray as xr
 from conftest import ROOT
 from taichi_ice import backend
 from taichi_ice.config import ConfigError
-from taichi_ice.ensemble import (ar1_series, load_ensemble, members_of,
+from taichi_ice.driver.ensemble import (ar1_series, load_ensemble, members_of,
                                  write_wind_series)
-from taichi_ice.forcing import read_wind_csv
+from taichi_ice.forcing.readers import read_wind_csv
 
 # a 10 x 10 basin, a 10 km square floe, 30 steps: a member takes seconds
 BASE = """
@@ -208,8 +208,8 @@ def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_ta
     member.json (a worker died in it): the member resumes there and ends bit for bit
     with the member run straight through."""
     from taichi_ice.config import load_case
-    from taichi_ice.ensemble import run_member
-    from taichi_ice.simulation import Simulation
+    from taichi_ice.driver.ensemble import run_member
+    from taichi_ice.driver.simulation import Simulation
     case = _case(tmp_path, "")
     over = {"wind.speed": 12.0, "output.checkpoint_interval": 600.0}
     job = {"case": str(case), "arch": "cpu", "fp": "f64", "pictures": False, "index": 0,
@@ -363,7 +363,7 @@ def test_wind_scale_and_perturbation_on_every_wind(arch, tmp_path):
     the scale-and-add kernel of model.py)."""
     from conftest import FIXED_SOLVE_TABLE
     from taichi_ice.config import load_case
-    from taichi_ice.model import Model, wind_vector
+    from taichi_ice.core.model import Model, wind_vector
     path = tmp_path / "pert.csv"
     times = np.array([0.0, 600.0, 1200.0])
     du, dv = np.array([1.0, -2.0, 0.5]), np.array([0.0, 3.0, -1.0])

@@ -1,5 +1,5 @@
 """The Eulerian baseline through the whole model (physics.transport = "eulerian"), the
-prescribed velocities and the analytic cases' ingredients (taichi_ice/idealized.py), and
+prescribed velocities and the analytic cases' ingredients (taichi_ice/forcing/idealized.py), and
 the case keys of issue 6."""
 import math
 
@@ -9,9 +9,9 @@ import pytest
 import taichi_ice
 from conftest import FIXED_SOLVE_TABLE, ROOT
 from taichi_ice.config import ConfigError, load_case
-from taichi_ice.geo import OMEGA
-from taichi_ice.idealized import cell_fraction, pattern_value
-from taichi_ice.model import Model
+from taichi_ice.domain.lonlat import OMEGA
+from taichi_ice.forcing.idealized import cell_fraction, pattern_value
+from taichi_ice.core.model import Model
 
 EULER = {"transport": "eulerian"}
 

@@ -13,9 +13,9 @@ import pytest
 import xarray as xr
 
 from taichi_ice.config import ConfigError
-from taichi_ice.forcing import (GriddedForcing, SeriesForcing, read_ice_netcdf,
+from taichi_ice.forcing.readers import (GriddedForcing, SeriesForcing, read_ice_netcdf,
                                 read_vector_netcdf, read_wind_csv)
-from taichi_ice.geo import read_bathymetry
+from taichi_ice.domain.lonlat import read_bathymetry
 
 UTC = timezone.utc
 CST = timezone(timedelta(hours=8))

@@ -6,7 +6,7 @@ import pytest
 
 from conftest import FIXED_SOLVE, ROOT
 from taichi_ice.config import ConfigError
-from taichi_ice.simulation import RUN_MARKER, check_run_dir
+from taichi_ice.driver.simulation import RUN_MARKER, check_run_dir
 
 SMALL = ["domain.length_x=8000", "domain.length_y=8000", "time.duration=1800",
          "output.interval=900", "output.pictures=false"] + FIXED_SOLVE
@@ -92,7 +92,7 @@ def test_a_description_with_new_lines_and_control_characters_resumes_and_renders
 
 def test_progress_bar_shows_time_and_rate(cpu_arch, capsys):
     from taichi_ice.config import load_case
-    from taichi_ice.simulation import Simulation
+    from taichi_ice.driver.simulation import Simulation
     cfg = load_case(ROOT / "cases" / "ridging.toml", SMALL)
     Simulation(cfg, None, progress=True).run()
     err = capsys.readouterr().err

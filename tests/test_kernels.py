@@ -6,9 +6,9 @@ import pytest
 import taichi as ti
 
 from taichi_ice.config import load_case
-from taichi_ice.grid import Grid
-from taichi_ice.kernels import funcs, rheology, sph, transfer, tridiag
-from taichi_ice.model import Model
+from taichi_ice.core.grid import Grid
+from taichi_ice.core.kernels import funcs, rheology, sph, transfer, tridiag
+from taichi_ice.core.model import Model
 
 
 def small_case(**over):
@@ -450,7 +450,7 @@ def test_deformation_rates_of_a_linear_velocity(arch, fp_tol):
     """U = a x + b y, V = c x + d y: divergence a + d and shear sqrt((a - d)^2 + (b + c)^2)
     in every cell whose four corners are off the walls (free slip zeroes e12 on a wall);
     zero in a land cell; the output fields carry them with the total deformation."""
-    from taichi_ice.output import grid_snapshot
+    from taichi_ice.output.fields import grid_snapshot
     a, b, c, d = 2e-6, -1e-6, 3e-6, -5e-7
     m = Model(small_case(ice__thickness=0.5))
     g = m.grid

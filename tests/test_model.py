@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from conftest import FIXED_SOLVE_TABLE
-from taichi_ice.analytic import free_drift
+from taichi_ice.core.analytic import free_drift
 from taichi_ice.config import load_case
-from taichi_ice.model import Model
+from taichi_ice.core.model import Model
 
 
 def drift_case(concentration=0.6, **physics):

@@ -5,7 +5,7 @@ import xarray as xr
 
 from conftest import FIXED_SOLVE_TABLE
 from taichi_ice.config import load_case
-from taichi_ice.model import Model
+from taichi_ice.core.model import Model
 
 BASE = {"domain": {"length_x": 20000.0, "length_y": 16000.0},
         "grid": {"dx": 2000.0}, "particles": {"per_cell": 2},

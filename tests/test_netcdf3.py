@@ -1,5 +1,5 @@
 """A cut-off NetCDF classic file is refused (issue 18, fault 2): the netCDF library reads
-the missing end as zeros, so taichi_ice.netcdf3 checks the header against the size."""
+the missing end as zeros, so taichi_ice.forcing.netcdf3 checks the header against the size."""
 import subprocess
 import sys
 
@@ -9,8 +9,8 @@ import pytest
 
 from conftest import FIXED_SOLVE, ROOT
 from taichi_ice.config import ConfigError
-from taichi_ice.forcing import read_vector_netcdf
-from taichi_ice.netcdf3 import truncation
+from taichi_ice.forcing.readers import read_vector_netcdf
+from taichi_ice.forcing.netcdf3 import truncation
 
 CLASSIC = ("NETCDF3_CLASSIC", "NETCDF3_64BIT_OFFSET", "NETCDF3_64BIT_DATA")
 
@@ -149,7 +149,7 @@ def test_the_cli_refuses_a_cut_wind_file(tmp_path):
 
 
 def test_a_cut_classic_bathymetry_is_refused(tmp_path):
-    from taichi_ice.geo import read_bathymetry
+    from taichi_ice.domain.lonlat import read_bathymetry
     p = tmp_path / "depth.nc"
     with netCDF4.Dataset(p, "w", format="NETCDF3_CLASSIC") as nc:
         for name, n, units in (("lat", 30, "degrees_north"), ("lon", 40, "degrees_east")):

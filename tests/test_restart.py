@@ -53,7 +53,7 @@ def run_case(out, *extra, threads=2, cwd):
 
 def state(run_dir) -> dict:
     """Every array of the newest restart file (the complete model state), by group."""
-    from taichi_ice import checkpoint
+    from taichi_ice.output import checkpoint
     path, _ = checkpoint.latest(run_dir)
     out = {}
     with netCDF4.Dataset(path) as nc:
@@ -181,7 +181,8 @@ def test_killed_run_resumes_to_the_same_state(full, tmp_path):
 
 MID_RECORD = """
 import sys, time
-from taichi_ice import cli, output
+from taichi_ice.driver import cli
+from taichi_ice.output import fields as output
 put = output.FieldLayout.put
 def slow_put(self, nc, k, rec):
     if rec["time"] >= 900.0:                 # the third record: half of it, then wait
@@ -237,7 +238,8 @@ def test_run_killed_in_the_middle_of_a_record_keeps_the_others_and_resumes(full,
 
 NAN_SCRIPT = """
 import sys
-from taichi_ice import cli, model
+from taichi_ice.driver import cli
+from taichi_ice.core import model
 orig = model.Model.update_forcing
 def poisoned(self):
     orig(self)
@@ -249,7 +251,7 @@ sys.exit(cli.main(sys.argv[1:]))
 
 
 def test_nan_in_forcing_stops_with_exit_3_and_a_good_checkpoint(tmp_path):
-    from taichi_ice import checkpoint
+    from taichi_ice.output import checkpoint
     out = tmp_path / "nan"
     t_bad = 1000.0
     script = tmp_path / "poison.py"
@@ -283,7 +285,7 @@ def test_damaged_newest_checkpoint_falls_back(full, tmp_path):
     for the one before; with none readable, one line says so."""
     import shutil
 
-    from taichi_ice import checkpoint
+    from taichi_ice.output import checkpoint
     run = tmp_path / "run"
     shutil.copytree(full, run)
     files = sorted((run / "checkpoints").glob("restart_*.nc"))

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from taichi_ice.analytic import ridge_length, ridge_profile
+from taichi_ice.core.analytic import ridge_length, ridge_profile
 from taichi_ice.config import load_case
-from taichi_ice.render import ridge_metrics
-from taichi_ice.simulation import Simulation
+from taichi_ice.viz.render import ridge_metrics
+from taichi_ice.driver.simulation import Simulation
 from conftest import ROOT
 
 CASES = ROOT / "cases"

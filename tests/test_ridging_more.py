@@ -6,7 +6,7 @@ import pytest
 
 from conftest import FIXED_SOLVE, ROOT
 from taichi_ice.config import load_case
-from taichi_ice.simulation import Simulation
+from taichi_ice.driver.simulation import Simulation
 from test_ridging import _check_ridge
 
 CASES = ROOT / "cases"

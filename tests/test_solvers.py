@@ -1,4 +1,4 @@
-"""The momentum solvers (taichi_ice/solvers.py): the residual against a problem whose exact
+"""The momentum solvers (taichi_ice/core/solvers.py): the residual against a problem whose exact
 discrete solution is known, each method falling to the tolerance there, the methods
 agreeing with each other, and the diagnostics a run writes (summary.json, run.log,
 fields.nc) with solver.stop_unconverged's exit 3."""
@@ -13,9 +13,9 @@ import pytest
 import xarray as xr
 
 from conftest import ROOT
-from taichi_ice import solvers
+from taichi_ice.core import solvers
 from taichi_ice.config import load_case
-from taichi_ice.model import Model
+from taichi_ice.core.model import Model
 
 METHODS = ("picard", "jfnk", "mevp", "aevp")
 

@@ -1,4 +1,4 @@
-"""The particle splat renderer (taichi_ice.splat) on every backend, and `taichi-ice render`."""
+"""The particle splat renderer (taichi_ice.viz.splat) on every backend, and `taichi-ice render`."""
 from pathlib import Path
 
 import matplotlib
@@ -39,7 +39,7 @@ def rel_tol(arch):
 
 
 def test_image_size_keeps_aspect():
-    from taichi_ice.splat import image_size
+    from taichi_ice.viz.splat import image_size
     assert image_size(20000.0, 10000.0) == (1000, 500)
     assert image_size(3000.0, 6000.0, long_side=400) == (200, 400)
 
@@ -47,7 +47,7 @@ def test_image_size_keeps_aspect():
 def test_area_is_conserved(arch):
     """Sum over pixels of the accumulated area == sum of m/M: nearest pixels, footprints
     (big particles, some across the domain edges, some capped at 8 px) and chunking."""
-    from taichi_ice.splat import Splatter
+    from taichi_ice.viz.splat import Splatter
     rng = np.random.default_rng(1)
     n = 5000
     lx, ly = 6000.0, 4000.0
@@ -69,7 +69,7 @@ def test_area_is_conserved(arch):
 
 
 def test_outside_and_bad_particles_left_out(arch):
-    from taichi_ice.splat import Splatter
+    from taichi_ice.viz.splat import Splatter
     sp = Splatter(1000.0, 1000.0, width=10, height=10)
     sp.add(np.array([500.0, -1.0, 1001.0, np.nan, 500.0, 500.0]),
            np.array([500.0, 500.0, 500.0, 500.0, 500.0, 500.0]),
@@ -81,7 +81,7 @@ def test_outside_and_bad_particles_left_out(arch):
 def test_uniform_patch_colour_and_open_water(arch):
     """A uniform patch (4 particles per pixel, nearest): its colour inside, open-water grey
     outside, an edge pixel half covered blends half and half."""
-    from taichi_ice.splat import Splatter
+    from taichi_ice.viz.splat import Splatter
     sp = Splatter(4000.0, 4000.0, width=100, height=100)      # 40 m pixels
     add(sp, lattice(1020.0, 3000.0, 1000.0, 3000.0, 20.0, h=0.3, n=0.8))
     rgb, vmin, vmax = sp.rgb("thickness", 0.0, 1.0)
@@ -102,7 +102,7 @@ def test_uniform_patch_colour_and_open_water(arch):
 
 
 def test_row_zero_is_north(arch):
-    from taichi_ice.splat import Splatter
+    from taichi_ice.viz.splat import Splatter
     sp = Splatter(6000.0, 3000.0, width=120, height=60)
     add(sp, lattice(0.0, 6000.0, 1500.0, 3000.0, 25.0))       # north half only
     rgb, _, _ = sp.rgb("concentration")
@@ -111,7 +111,7 @@ def test_row_zero_is_north(arch):
 
 
 def test_land_gets_land_colour(arch):
-    from taichi_ice.splat import Splatter
+    from taichi_ice.viz.splat import Splatter
     land = np.zeros((10, 10))                                  # (nx, ny), 400 m cells
     land[:2, :] = 1                                            # west strip
     land[9, 0] = 1                                             # south-east corner cell
@@ -128,7 +128,7 @@ def test_land_gets_land_colour(arch):
 def test_sparse_particles_leave_no_holes(arch, spacing):
     """Few particles, big image (10 m pixels, particles 4.7-5 px apart): footprints fill
     the patch, every inside pixel fully covered, with the patch's colour."""
-    from taichi_ice.splat import Splatter
+    from taichi_ice.viz.splat import Splatter
     sp = Splatter(4000.0, 4000.0, width=400, height=400)
     p = lattice(1003.7, 3000.0, 1000.0, 2996.1, spacing, h=0.55, n=1.0)
     add(sp, p)
@@ -142,7 +142,7 @@ def test_sparse_particles_leave_no_holes(arch, spacing):
 
 def test_render_command_writes_particle_pictures(tmp_path, cpu_arch, capsys, monkeypatch):
     pytest.importorskip("netCDF4")      # (tools/gpu_check.sh runs this file without it)
-    from taichi_ice.cli import main
+    from taichi_ice.driver.cli import main
     monkeypatch.chdir(ROOT)
     out = tmp_path / "run"
     code = main(["run", "cases/ridging.toml", "--out", str(out), "--set", "domain.length_x=4000",

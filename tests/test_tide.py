@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from taichi_ice.tide import (Metric, Tide, channel_amplitude, fit_amplitude,
+from taichi_ice.ocean.tide import (Metric, Tide, channel_amplitude, fit_amplitude,
                              interpolate_constants, open_edge_cells, single_constituent)
 
 H, T, A0, G = 10.0, 44714.16, 0.5, 9.81

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-CUTOFF = 3.0     # the SPH sum is truncated at 3 l (taichi_ice.kernels.sph.CUTOFF)
+CUTOFF = 3.0     # the SPH sum is truncated at 3 l (taichi_ice.core.kernels.sph.CUTOFF)
 
 
 def kernel_geometry(dx, dy):
@@ -294,9 +294,9 @@ def _selfcheck():
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
     from taichi_ice import backend
     from taichi_ice.config import load_case
-    from taichi_ice.kernels import sph, transfer
-    from taichi_ice.model import Model
-    from taichi_ice.particles import lattice
+    from taichi_ice.core.kernels import sph, transfer
+    from taichi_ice.core.model import Model
+    from taichi_ice.core.particles import lattice
 
     backend.init("cpu", "f64")
     model = Model(load_case("cases/ridging.toml",

@@ -40,9 +40,9 @@ import taichi as ti  # noqa: E402
 
 from taichi_ice import backend  # noqa: E402
 from taichi_ice.config import SCHEMA, load_case  # noqa: E402
-from taichi_ice.kernels import sph, transfer  # noqa: E402
-from taichi_ice.model import Model  # noqa: E402
-from taichi_ice.particles import bytes_per_particle  # noqa: E402
+from taichi_ice.core.kernels import sph, transfer  # noqa: E402
+from taichi_ice.core.model import Model  # noqa: E402
+from taichi_ice.core.particles import bytes_per_particle  # noqa: E402
 
 PHASES = ("p2g", "momentum", "g2p", "drift", "sort", "density", "thickness")
 TABLE_N = {"cpu": (1e4, 1e5, 1e6, 1e7), "gpu": (1e6, 1e7, 1e8)}
@@ -278,8 +278,8 @@ def compare_methods(args) -> dict:
     Picard + Newton, and its Krylov iterations), kernel launches; wall time; whether it
     met the tolerance; and the velocity's relative L2 distance to a reference (jfnk to
     1e-3 of that tolerance) -- the same solution, reached at what cost."""
-    from taichi_ice import solvers
-    from taichi_ice.model import _begin_half_step
+    from taichi_ice.core import solvers
+    from taichi_ice.core.model import _begin_half_step
     backend.init(args.arch, args.fp, threads=args.threads)
     if args.box:                     # the stiff case: compact ice under a moving cyclone
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

@@ -43,7 +43,7 @@ def standin(cells: int, dx: float = 2500.0):
 
 def fields(model, k: int, rng) -> dict:
     """Record ``k``'s ten fields, (ny, nx) each."""
-    from taichi_ice.output import ICE_FIELDS, SINGLE
+    from taichi_ice.output.fields import ICE_FIELDS, SINGLE
     n = len(model.grid.x_centres())
     s = np.linspace(0.0, 6.0, n)
     phase = 0.05 * k
@@ -61,8 +61,8 @@ def fields(model, k: int, rng) -> dict:
 
 def one(cells: int, records: int, complevel: int) -> dict:
     """Time one configuration in this process (a JSON-able dict)."""
-    from taichi_ice import output
-    from taichi_ice.output import FieldSeries
+    from taichi_ice.output import fields as output
+    from taichi_ice.output.fields import FieldSeries
     output.COMPLEVEL = complevel
     model = standin(cells)
     rng = np.random.default_rng(0)
@@ -83,7 +83,7 @@ def one(cells: int, records: int, complevel: int) -> dict:
         combine = time.perf_counter() - t0
         total = os.path.getsize(path)
     tenth = max(1, records // 10)
-    from taichi_ice.output import ICE_FIELDS, SINGLE
+    from taichi_ice.output.fields import ICE_FIELDS, SINGLE
     raw = sum(cells * cells * (4 if k in SINGLE else 8) for k in ICE_FIELDS)
     return {"cells": cells, "records": records, "complevel": complevel,
             "median_s": statistics.median(times),
@@ -136,7 +136,7 @@ def levels(path: str, repeat: int = 3) -> list[dict]:
     import netCDF4
     import xarray as xr
 
-    from taichi_ice.output import tile
+    from taichi_ice.output.fields import tile
     with xr.open_dataset(path, decode_times=False) as ds:
         names = [k for k in ds.data_vars if ds[k].ndim == 3 and ds[k].dims[0] == "time"]
         last = {k: ds[k].isel(time=-1).values for k in names}
@@ -182,7 +182,7 @@ def overlap(cells: int, steps: int, arch: str = "cpu") -> dict:
     were held by writes."""
     from taichi_ice import backend
     from taichi_ice.config import load_case
-    from taichi_ice.simulation import Simulation
+    from taichi_ice.driver.simulation import Simulation
     backend.init(arch)
     dt = 60.0
 

@@ -18,8 +18,8 @@ import taichi as ti  # noqa: E402
 
 from taichi_ice import backend  # noqa: E402
 from taichi_ice.config import load_case  # noqa: E402
-from taichi_ice.kernels import momentum, rheology, sph, transfer  # noqa: E402
-from taichi_ice.model import Model  # noqa: E402
+from taichi_ice.core.kernels import momentum, rheology, sph, transfer  # noqa: E402
+from taichi_ice.core.model import Model  # noqa: E402
 
 
 def main() -> None:

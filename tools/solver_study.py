@@ -29,11 +29,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")
 os.environ.setdefault("TI_LOG_LEVEL", "warn")
 
-from taichi_ice import backend, solvers  # noqa: E402
+from taichi_ice import backend  # noqa: E402
+from taichi_ice.core import solvers
 from taichi_ice.config import load_case  # noqa: E402
 import taichi as ti  # noqa: E402
 
-from taichi_ice.model import Model  # noqa: E402
+from taichi_ice.core.model import Model  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # (label, solver overrides)
@@ -142,7 +143,7 @@ def run(dx: float, hours: float, solver: list, case=box) -> dict:
         if k in (n // 2, n):
             snaps[k] = velocity(m)
     st = m.solver_stats
-    from taichi_ice.output import deformation
+    from taichi_ice.output.fields import deformation
     shear = deformation(m)[1].T                     # (ny, nx), 1/s, at the end
     return {"shear": shear, "wall_seconds": wall, "iterations_mean": st["iterations"] / st["solves"],
             "iterations_max": st["iterations_max"], "unconverged": st["unconverged"],
@@ -154,8 +155,8 @@ def run(dx: float, hours: float, solver: list, case=box) -> dict:
 
 def half_step_history(dx: float, out: Path) -> dict:
     """Residual and error against iteration in one half-step of the box spun up 6 h."""
-    from taichi_ice.kernels import evp
-    from taichi_ice.model import _begin_half_step
+    from taichi_ice.core.kernels import evp
+    from taichi_ice.core.model import _begin_half_step
     m = Model(box(dx, 6.0, ["solver.method='aevp'", "solver.tolerance=1e-2"]))
     for _ in range(36):
         m.step()

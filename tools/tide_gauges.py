@@ -4,7 +4,7 @@
                                 [--markdown validation/bohai_tides.md]
 
 Runs the case's tide model alone (``ice.enabled = false``) for ``--days`` after its spin-up,
-fits M2, S2, K1 and O1 (taichi_ice.constituents.harmonic_fit, Greenwich phase lags, nodal
+fits M2, S2, K1 and O1 (taichi_ice.ocean.constituents.harmonic_fit, Greenwich phase lags, nodal
 corrections at the record's middle) to the sea level of the water cell nearest to each
 gauge, and prints a table against the measured constants (TICON-4, from GESLA-4 / UHSLC,
 as listed in shared/data/bohai/README.md) and against NAO.99b inside the Bohai Sea, where
@@ -41,10 +41,11 @@ def nearest_water(geo, lon, lat):
 
 
 def run(case: str, days: float, arch: str, overrides=(), region=(117.5, 122.0, 37.0, 41.0)):
-    from taichi_ice import backend, constituents
+    from taichi_ice import backend
+    from taichi_ice.ocean import constituents
     from taichi_ice.config import load_case, start_datetime
-    from taichi_ice.model import Model
-    from taichi_ice.tide import read_constants
+    from taichi_ice.core.model import Model
+    from taichi_ice.ocean.tide import read_constants
     backend.init(arch)
     cfg = load_case(case, ["ice.enabled=false", f"time.duration={days * 86400.0}",
                            "time.dt=1800.0", "tide.substeps=6", *overrides])

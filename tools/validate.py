@@ -112,7 +112,7 @@ def run(case: str, overrides: list[str], out: Path, name: str):
     summary, configuration)."""
     from taichi_ice import backend
     from taichi_ice.config import load_case
-    from taichi_ice.simulation import Simulation
+    from taichi_ice.driver.simulation import Simulation
     cfg = load_case(CASES / case, ["output.pictures=false", *overrides])
     backend.restart()               # the kernels from the offline cache, not compiled anew
     sim = Simulation(cfg, out / "runs" / name)
@@ -170,7 +170,7 @@ def slotted_cylinder(quick: bool, out: Path, res: dict, figs: dict) -> None:
 def _exact_cylinder(cfg) -> np.ndarray:
     """The exact solution after one revolution, as cell averages (y, x)."""
     from taichi_ice.config import grid_shape
-    from taichi_ice.idealized import cell_fraction
+    from taichi_ice.forcing.idealized import cell_fraction
     nx, ny = grid_shape(cfg)
     frac = cell_fraction(cfg, nx, ny, cfg["grid"]["dx"], cfg["grid"]["dy"])
     return (cfg["ice"]["concentration"] * frac).T
@@ -179,7 +179,7 @@ def _exact_cylinder(cfg) -> np.ndarray:
 def patch(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """The drifting square: edge width against distance, under the full VP dynamics and
     with the same drift prescribed (pure transport)."""
-    from taichi_ice.analytic import free_drift
+    from taichi_ice.core.analytic import free_drift
     from taichi_ice.config import load_case
     over = ["time.duration=432000.0", "output.interval=86400.0"] if quick else []
     speed = free_drift(load_case(CASES / "patch_drift.toml"))[0]
@@ -255,9 +255,9 @@ def box(quick: bool, out: Path, res: dict, figs: dict) -> None:
 def free_drift_case(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """Loose ice under wind, current and Coriolis against the analytic drag balance."""
     from taichi_ice import backend
-    from taichi_ice.analytic import free_drift
+    from taichi_ice.core.analytic import free_drift
     from taichi_ice.config import load_case
-    from taichi_ice.model import Model
+    from taichi_ice.core.model import Model
     base = {"domain": {"length_x": 40000.0, "length_y": 40000.0},
             "grid": {"dx": 1000.0}, "time": {"dt": 60.0, "duration": 3600.0},
             "ice": {"thickness": 0.5, "concentration": 0.6},
@@ -279,8 +279,8 @@ def free_drift_case(quick: bool, out: Path, res: dict, figs: dict) -> None:
 
 def ridging(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """Test 1 (and its 225-degree variant) against Eq. (21)."""
-    from taichi_ice.analytic import ridge_profile
-    from taichi_ice.render import ridge_metrics
+    from taichi_ice.core.analytic import ridge_profile
+    from taichi_ice.viz.render import ridge_metrics
     profiles = {}
     for name in ("particles", "upwind", "van Leer"):
         ds, s, cfg = run("ridging.toml", METHODS[name], out, f"ridging_{_slug(name)}")
@@ -377,7 +377,7 @@ RIDGING_SOLVERS = {"picard": SOLVER_TOLERANCE, "jfnk": SOLVER_TOLERANCE, "aevp":
 def ridging_methods(quick: bool, out: Path, res: dict, figs: dict) -> None:
     """Test 1 against Eq. (21) with the solvers of :data:`RIDGING_SOLVERS` (particles;
     --quick: the 2 km wide basin and 16 h of tests/test_ridging_more.py)."""
-    from taichi_ice.render import ridge_metrics
+    from taichi_ice.viz.render import ridge_metrics
     narrow = ["domain.length_x=12000", "domain.length_y=2000", "time.duration=57600",
               "time.dt=18", "output.interval=7200"] if quick else []
     for method, tol in RIDGING_SOLVERS.items():
@@ -744,7 +744,7 @@ def write_report(path: Path, flat: dict, bad: list, args) -> None:
     if "free_drift.upwind" in res:
         lines += ["## Free drift", "", "Loose ice (N = 0.6, 0.5 m) under a 12 m/s wind, a "
                   "0.1 m/s current and f = 1.46e-4 1/s for 1 h, against the analytic drag "
-                  "balance (`taichi_ice.analytic.free_drift`, "
+                  "balance (`taichi_ice.core.analytic.free_drift`, "
                   f"{g('free_drift.upwind.analytic_speed', '.4f')} m/s): largest speed "
                   f"error in the basin's centre, particles {g('free_drift.particles.speed_error')}"
                   f" m/s, Eulerian {g('free_drift.upwind.speed_error')} m/s.", ""]

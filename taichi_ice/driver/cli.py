@@ -16,8 +16,8 @@ from pathlib import Path
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")   # keep stdout for results
 os.environ.setdefault("TI_LOG_LEVEL", "warn")
 
-from .backend import ARCHS, FP, BackendError
-from .config import ConfigError, load_case
+from ..backend import ARCHS, FP, BackendError
+from ..config import ConfigError, load_case
 
 EXIT_USAGE, EXIT_RUNTIME = 2, 3
 
@@ -34,7 +34,7 @@ def version_line() -> str:
     import platform
     from importlib import metadata
 
-    from . import __version__
+    from .. import __version__
     try:
         taichi = metadata.version("taichi")
     except metadata.PackageNotFoundError:
@@ -104,7 +104,7 @@ def _fail(message: str, code: int = EXIT_USAGE) -> int:
 
 
 def _cmd_run(args) -> int:
-    from . import backend
+    from .. import backend
     from .simulation import Simulation, check_run_dir
     if args.threads is not None and args.threads < 1:
         return _fail(f"--threads {args.threads}: allowed: an integer >= 1")
@@ -146,8 +146,8 @@ def _cmd_run(args) -> int:
 
 
 def _resume(args, progress: bool) -> int:
-    from . import backend
-    from .checkpoint import CheckpointError, latest
+    from .. import backend
+    from ..output.checkpoint import CheckpointError, latest
     from .simulation import RUN_MARKER, DirectoryLock, Simulation
     run_dir = Path(args.resume)
     if args.case is not None or args.out is not None:
@@ -183,7 +183,7 @@ def _resume(args, progress: bool) -> int:
 
 
 def _finish(sim, out: Path) -> int:
-    from .checkpoint import CheckpointError
+    from ..output.checkpoint import CheckpointError
     from .simulation import SimulationError
     try:
         sim.run()
@@ -240,9 +240,9 @@ def _cmd_ensemble(args) -> int:
 
 
 def _cmd_render(args) -> int:
-    from .config import tomllib
-    from .render import load_particles, render_run
-    from .result import open_fields, stream_paths
+    from ..config import tomllib
+    from ..viz.render import load_particles, render_run
+    from ..output.result import open_fields, stream_paths
     paths = stream_paths(Path(args.run_dir), "fields")
     path = paths[0] if paths else Path(args.run_dir) / "fields.nc"
     if not paths:
@@ -254,7 +254,7 @@ def _cmd_render(args) -> int:
         cfg = load_case(tomllib.loads(ds.attrs["configuration"]), check_files=False)
     except (OSError, KeyError, ValueError) as exc:
         return _fail(f"{path}: not a taichi_ice output file ({exc})")
-    from . import backend
+    from .. import backend
     try:
         backend.init(args.arch)
     except BackendError as exc:

@@ -3,7 +3,7 @@
 The grid is regular in longitude and latitude.  The kernels work in a plane whose x is
 longitude scaled to metres along the domain's middle latitude and whose y is metres along
 the meridian; the true x-length of a cell row is ``dx cos(lat) / cos(lat0)``
-(:meth:`taichi_ice.grid.Grid.set_metric`), and f = 2 Omega sin(lat).
+(:meth:`taichi_ice.core.grid.Grid.set_metric`), and f = 2 Omega sin(lat).
 
 Land comes from the coastline of ``global-land-mask`` (GLOBE, 1 km): a cell is land when
 more than half of 5 x 5 points inside it are (:func:`land_fraction`; 5 x 5 whatever the
@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from .config import EARTH_RADIUS, ConfigError
+from ..config import EARTH_RADIUS, ConfigError
 
 OMEGA = 7.2921e-5          # Earth's rotation rate (1/s)
 SUBSAMPLE = 5              # coastline points per cell side
@@ -93,8 +93,8 @@ def read_bathymetry(path: str, key: str = "ocean.bathymetry"):
     <= 0 are land.  Returns depth as (nlon, nlat)."""
     import xarray as xr
 
-    from .forcing import unit_converter
-    from .netcdf3 import truncation
+    from ..forcing.readers import unit_converter
+    from ..forcing.netcdf3 import truncation
     where = f"{path} ({key})"
     try:
         cut = truncation(path)
@@ -190,7 +190,7 @@ class LonLatGeography:
     """
 
     def __init__(self, cfg: dict):
-        from .tide import open_edge_cells
+        from ..ocean.tide import open_edge_cells
         d, g, oc = cfg["domain"], cfg["grid"], cfg["ocean"]
         nx = round((d["lon_max"] - d["lon_min"]) / g["dlon"])
         ny = round((d["lat_max"] - d["lat_min"]) / g["dlat"])

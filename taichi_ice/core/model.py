@@ -22,13 +22,13 @@ import math
 import numpy as np
 import taichi as ti
 
-from . import backend
-from .config import EARTH_RADIUS, ConfigError, grid_shape, origin, start_datetime
+from .. import backend
+from ..config import EARTH_RADIUS, ConfigError, grid_shape, origin, start_datetime
+from ..forcing import idealized
+from . import solvers
 from .grid import Grid
-from . import idealized
 from .kernels import advection, momentum, rheology, sph, transfer
 from .kernels.funcs import x_scale
-from . import solvers
 from .particles import Particles, lattice
 
 
@@ -156,13 +156,13 @@ class Model:
         self.ice_enabled = cfg["ice"]["enabled"]
         kind = cfg["domain"]["kind"]
         if kind == "lonlat":
-            from .geo import LonLatGeography
+            from ..domain.lonlat import LonLatGeography
             self.geography = geo = LonLatGeography(cfg)
             mask = 1 - geo.land
             h_cell = np.full((nx, ny), cfg["ice"]["thickness"])
             n_cell = np.full((nx, ny), cfg["ice"]["concentration"])
         elif kind == "arctic":
-            from .arctic import Geography
+            from ..domain.arctic import Geography
             self.geography = geo = Geography(cfg)
             mask = 1 - geo.land
             h_cell, n_cell = geo.thickness, geo.concentration
@@ -199,7 +199,7 @@ class Model:
             h_cell, n_cell = self._ice_from_file(cfg["ice"]["file"])
         self.tide = None
         if cfg["tide"]["enabled"]:
-            from . import tide
+            from ..ocean import tide
             self.tide = tide.build(cfg, self.geography if kind == "lonlat" else None)
         self.wind = self.wind_file = self.current_file = self.wind_perturbation = None
         self.wind_scale, self.hunke_wind = 1.0, False
@@ -279,7 +279,7 @@ class Model:
 
     def _forcing_files(self, cfg: dict) -> None:
         """Uniform forcing from the case keys, then the forcing objects of the run."""
-        from . import forcing
+        from ..forcing import readers as forcing
         self.wind_scale = cfg["wind"]["scale"]
         self.wind_base = wind_vector(cfg["wind"]["speed"] * self.wind_scale,
                                      cfg["wind"]["direction"])
@@ -287,7 +287,7 @@ class Model:
                                  *current_vector(cfg["current"]["speed"],
                                                  cfg["current"]["direction"]))
         if cfg["wind"]["kind"] == "arctic":
-            from .arctic import wind_from_config
+            from ..domain.arctic import wind_from_config
             self.wind = wind_from_config(cfg)
         self.hunke_wind = cfg["wind"]["kind"] == "hunke2001"
         if cfg["current"]["kind"] == "gyre":
@@ -337,7 +337,7 @@ class Model:
         return self._file_points((np.arange(g.nx) + 0.5) * g.dx, (np.arange(g.ny) + 0.5) * g.dy)
 
     def _ice_from_file(self, path: str):
-        from . import forcing
+        from ..forcing import readers as forcing
         X, Y = self.cell_positions()
         water = self.land_mask == 0
         h = np.zeros(X.shape)
@@ -376,7 +376,7 @@ class Model:
             g.current_u.from_numpy(self.current_file.at(t, "u"))
             g.current_v.from_numpy(self.current_file.at(t, "v"))
         if self.tide is not None:
-            from .kernels.shallow_water import couple
+            from ..ocean.shallow_water import couple
             self.tide.advance_to(t)
             couple(self.tide, g)
 

@@ -222,7 +222,7 @@ def save_png(rgb: np.ndarray, path, vmin: float, vmax: float, label: str) -> Pat
     """The picture at exactly its pixel size (Agg); value range in the PNG text chunks."""
     mpimg.imsave(path, rgb, format="png", metadata={
         "Description": f"{label}; viridis from {vmin:g} to {vmax:g}; grey: open water",
-        "Software": "taichi_ice.splat"})
+        "Software": "taichi_ice.viz.splat"})
     return Path(path)
 
 

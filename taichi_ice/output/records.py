@@ -176,7 +176,7 @@ class RecordStream:
         a record missing before that time, stops the resume with one line (they are not
         computed again, so dropping them would lose output silently)."""
         from .checkpoint import CheckpointError
-        from .output import continued_attrs
+        from .fields import continued_attrs
         limit = keep_until + 1e-12 * abs(keep_until)
 
         def read(path):

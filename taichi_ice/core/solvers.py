@@ -6,7 +6,7 @@ itself.  A solver is an object with ``solve(dt, first) -> SolveResult``; the mod
 half-step calls it between P2G and G2P and knows nothing else of it.
 
 **The residual** (:func:`residuals`, one kernel: the viscosities of the current velocity,
-then :func:`taichi_ice.kernels.momentum.residual_stage`) is ``F`` on every water face with
+then :func:`taichi_ice.core.kernels.momentum.residual_stage`) is ``F`` on every water face with
 ice mass, both components, in the discretisation the line sweeps solve: the row
 ``r = a U_w + b U + c U_e - d`` with every term at the velocity being tested.  Two norms,
 root mean squares over those faces: the force ``||F|| = sqrt(sum (r/dt)^2 / n)`` (N/m2)
@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 import taichi as ti
 
-from . import backend
+from .. import backend
 from .kernels import evp, krylov, momentum, rheology
 from .kernels.funcs import deformation
 

@@ -2,7 +2,7 @@
 
 ``tide_channel_amplitude.png``: for a channel case (a basin of uniform depth open at its
 west or east end), the fitted amplitude along the channel against the analytic curve of
-:func:`taichi_ice.tide.channel_amplitude`.  ``sea_level_map.png``: sea level and current at
+:func:`taichi_ice.ocean.tide.channel_amplitude`.  ``sea_level_map.png``: sea level and current at
 the last output.  On a lonlat grid, ``ice_thickness_maps.png`` (thickness contours with the
 coastline, Fig. 4 of the paper) and ``ice_concentration_maps.png`` (Fig. 5) at four times.
 """
@@ -15,8 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..ocean.tide import channel_amplitude, fit_amplitude  # noqa: E402
 from .render import land_overlay, map_axes, save_map, seconds  # noqa: E402
-from .tide import channel_amplitude, fit_amplitude  # noqa: E402
 
 
 def is_channel(cfg: dict) -> bool:

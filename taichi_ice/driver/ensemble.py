@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import SCHEMA, ConfigError, Key, _check_value, load_case, read_toml
+from ..config import SCHEMA, ConfigError, Key, _check_value, load_case, read_toml
 
 MARKER = ".taichi_ice_ensemble"
 MAX_MEMBERS = 100000
@@ -360,7 +360,7 @@ _RUN_LOCK = threading.Lock()       # a worker with several threads runs one memb
 
 def _gpu_slot(job: dict) -> None:
     """On a LocalCluster with GPUs: worker k takes GPU k mod n (before Taichi starts)."""
-    from . import backend
+    from .. import backend
     if job["arch"] != "cuda" or not job.get("gpus") or backend.current() \
             or "CUDA_VISIBLE_DEVICES" in os.environ:
         return
@@ -394,8 +394,9 @@ def run_member(job: dict) -> dict:
                   "host": _host(), "pid": os.getpid()}
         restarted = out.is_dir() and any(out.iterdir())
         try:
-            from . import backend, checkpoint
-            from .config import to_toml
+            from .. import backend
+            from ..output import checkpoint
+            from ..config import to_toml
             from .simulation import Simulation
             _gpu_slot(job)
             backend.init(job["arch"], job["fp"], threads=job.get("threads"))
@@ -430,7 +431,7 @@ def run_member(job: dict) -> dict:
 
 def probe_backend(job: dict) -> str | None:
     """Initialise Taichi on a worker as a member would; None, or why it cannot."""
-    from . import backend
+    from .. import backend
     with _RUN_LOCK:
         try:
             _gpu_slot(job)
@@ -446,7 +447,7 @@ def _release() -> None:
     """Free a member's Taichi fields (``ti.reset``: Taichi frees fields no other way);
     the next member initialises the same backend again and finds its kernels in the
     offline cache, as after :func:`taichi_ice.backend.restart`."""
-    from . import backend
+    from .. import backend
     backend.reset()
 
 
@@ -491,7 +492,7 @@ def _member_dataset(run_dir: Path, stations: list):
     (station, series_time)) joined."""
     import xarray as xr
 
-    from .result import open_fields
+    from ..output.result import open_fields
     with open_fields(run_dir) as ds:              # (also with output.combine = false)
         ds = ds.load()
     if stations:
@@ -577,7 +578,7 @@ def run_ensemble(ens: Ensemble, out: str | Path, scheduler: str | None = None,
         member rescheduled by the scheduler in any case).
     echo : callable for one-line messages (the dashboard address); default: stderr.
     """
-    from . import backend
+    from .. import backend
     echo = echo or (lambda s: print(s, file=sys.stderr, flush=True))
     out = Path(out)
     check_out_dir(out)
@@ -772,7 +773,7 @@ def _combine(client, ens: Ensemble, members: list, records: dict, dirs: list, ou
     import dask.array as da
     import xarray as xr
     first = min(i for i in records if records[i]["status"] == "done")
-    from .series import parse_points
+    from ..output.points import parse_points
     stations = [p[0] for p in parse_points(ens.base["output"]["series"])]
     tmpl = _member_dataset(dirs[first], stations)
     n = len(members)
@@ -865,7 +866,7 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple):
     """``statistics.nc``: mean, spread (standard deviation, ddof = 1) and percentiles over
     the members that finished; and ``series_<point>_ensemble.png``."""
     import xarray as xr
-    from .output import write_netcdf
+    from ..output.fields import write_netcdf
     ds = xr.open_zarr(store, decode_times=False)
     ok = ds["member_status"].load() == "done"
     sub = ds.isel(member=np.flatnonzero(ok.values))

@@ -1,7 +1,7 @@
 """The tide model: a 2-D shallow-water model that runs beside the ice on the same C-grid.
 
 It advances sea level and depth-averaged currents with the ADI scheme of
-:mod:`taichi_ice.kernels.shallow_water`, forced at open-boundary cells by tidal
+:mod:`taichi_ice.ocean.shallow_water`, forced at open-boundary cells by tidal
 constituents, and hands the current and the sea-surface tilt to the ice model every step
 (spec §5).  It also runs alone (``ice.enabled = false``), e.g. the channel of
 ``cases/tide_channel.toml`` whose closed-end amplitude is known analytically
@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
-from .config import ConfigError
-from .kernels import shallow_water as sw
+from ..config import ConfigError
+from . import shallow_water as sw
 
 
 @dataclass
@@ -259,7 +259,7 @@ def interpolate_constants(lon, lat, amp, phase, lon_q, lat_q, where: str, k: int
 
 def build(cfg: dict, geography=None) -> Tide:
     """The tide model of a checked case (a basin of uniform depth, or a lonlat domain)."""
-    from .config import grid_shape, start_datetime
+    from ..config import grid_shape, start_datetime
     from . import constituents
     nx, ny = grid_shape(cfg)
     t, oc = cfg["tide"], cfg["ocean"]

@@ -23,7 +23,7 @@ batched Thomas solver (:mod:`.tridiag`).
 """
 import taichi as ti
 
-from .tridiag import thomas
+from ..core.kernels.tridiag import thomas
 
 
 @ti.func

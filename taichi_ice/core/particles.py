@@ -35,7 +35,7 @@ class Particles:
         self.n = int(n)
         self.deterministic = bool(deterministic)   # bins sorted by index (sph.bin_stage)
         self.midpoint = False                      # drift rule (transfer.drift_stage)
-        from . import backend
+        from .. import backend
         from .grid import SERIAL_CELLS
         # like the grid's small loops: few particles are cheaper serially on the CPU
         self.serial = backend.current().get("arch") == "cpu" and self.n <= SERIAL_CELLS // 4

@@ -21,7 +21,7 @@ def materialised(inputs: dict | None, out):
     """Write ``inputs`` (key -> Dataset) to files; yields {key: path}."""
     import xarray as xr
 
-    from .config import ConfigError
+    from ..config import ConfigError
     inputs = dict(inputs or {})
     if not inputs:
         yield {}
@@ -35,8 +35,8 @@ def materialised(inputs: dict | None, out):
     holder = None
     lock = contextlib.nullcontext()
     if out is not None:
-        from . import __version__
-        from .simulation import RUN_MARKER, DirectoryLock, check_run_dir
+        from .. import __version__
+        from ..driver.simulation import RUN_MARKER, DirectoryLock, check_run_dir
         check_run_dir(out)                    # nothing written into a directory refused
         lock = DirectoryLock(out)
         lock.__enter__()                      # (held on by the run itself)

@@ -30,7 +30,7 @@ class Grid:
         self.length_x, self.length_y = self.nx * self.dx, self.ny * self.dy
         # A parallel loop costs ~15 us to dispatch on the CPU backend: grid loops of small
         # grids run serially there (compile-time choice; never on GPU backends).
-        from . import backend
+        from .. import backend
         self.gpu = backend.current().get("arch") != "cpu"
         self.serial = not self.gpu and self.nx * self.ny <= SERIAL_CELLS
         cells, ufaces, vfaces = (nx, ny), (nx + 1, ny), (nx, ny + 1)
@@ -83,7 +83,7 @@ class Grid:
 
     def set_metric(self, geo, radius: float) -> None:
         """Make the grid a longitude-latitude grid (``geo``: a
-        :class:`taichi_ice.geo.LonLatGeography`, which holds the true row lengths ``dxc``,
+        :class:`taichi_ice.domain.lonlat.LonLatGeography`, which holds the true row lengths ``dxc``,
         ``dxv`` and Coriolis ``fc``, ``fv``): x is longitude scaled to metres along
         ``geo.lat0``, y metres along the meridian from ``geo.lat_min``, so the physical
         x-length of a row is ``dx cos(lat) / cos(lat0)``."""

@@ -16,8 +16,8 @@ import numpy as np
 import taichi as ti
 import xarray as xr
 
-from .config import ConfigError
-from .kernels.funcs import x_scale
+from ..config import ConfigError
+from ..core.kernels.funcs import x_scale
 
 
 @ti.kernel
@@ -156,7 +156,7 @@ class PointSeries:
         scalar ``station_name`` with ``cf_role = "timeseries_id"`` and the point's ``lon``,
         ``lat`` on a lonlat grid, ``x``, ``y`` -- plus ``lon``, ``lat`` and the ``crs``
         grid mapping on the Arctic one -- as coordinates of every variable)."""
-        from .output import (crs_attrs, lonlat_of, position_attrs, time_attrs, var_attrs,
+        from .fields import (crs_attrs, lonlat_of, position_attrs, time_attrs, var_attrs,
                              without_coordinates)
         out = {}
         kind = self.model.cfg["domain"]["kind"]
@@ -193,7 +193,7 @@ class PointSeries:
 
     def write(self, out: Path, attrs: dict) -> list:
         """``series_<name>.nc`` for each point (written whole, through a temporary name)."""
-        from .output import write_netcdf
+        from .fields import write_netcdf
         paths = []
         for name, ds in self.datasets(attrs).items():
             path = Path(out) / f"series_{name}.nc"

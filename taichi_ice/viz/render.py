@@ -5,7 +5,7 @@
 the width-averaged thickness at several times against the analytic ridge of Eq. (21)
 (Fig. 2); ``shear.png``: the maximum shear strain rate at the last output time, on a
 log scale (linear kinematic features).  With particle data (in memory or
-``particles.nc``): ``particles_thickness.png`` and ``particles_concentration.png``, splatted in Taichi (:mod:`taichi_ice.splat`) at exactly
+``particles.nc``): ``particles_thickness.png`` and ``particles_concentration.png``, splatted in Taichi (:mod:`taichi_ice.viz.splat`) at exactly
 the image's pixel size, and ``particles_*_figure.png``, the same picture on axes in km with
 a colour bar.
 """
@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .analytic import ridge_profile  # noqa: E402
+from ..core.analytic import ridge_profile  # noqa: E402
 from .splat import LAND  # noqa: E402  (one land colour for maps and splats)
 
 
@@ -193,10 +193,10 @@ def particle_pictures(particles: dict, cfg: dict, out: Path, land_mask=None,
                       long_side: int = 1000) -> list[Path]:
     """``particles_<q>.png`` (the splat, row 0 north) and ``particles_<q>_figure.png`` for
     thickness and concentration."""
-    from . import backend
+    from .. import backend
     backend.require()                          # the caller chose the backend
     from .splat import QUANTITIES, save_figure, save_png, splatter
-    from .config import origin
+    from ..config import origin
     lx, ly = cfg["domain"]["length_x"], cfg["domain"]["length_y"]
     x0, y0 = origin(cfg)                       # files hold projected positions
     sp = splatter(lx, ly, long_side=long_side, land_mask=land_mask)
@@ -243,7 +243,7 @@ def render_run(ds, cfg: dict, out: Path, particles: dict | None = None) -> list[
         paths.append(p)
     for spath in sorted(out.glob("series_*.nc")):
         import xarray as xr
-        from .series import series_figure
+        from ..output.points import series_figure
         with xr.open_dataset(spath) as sds:
             paths.append(series_figure(sds.load(), spath.with_suffix(".png"),
                                        f"{name}: {sds.attrs.get('station_name', spath.stem)}"))

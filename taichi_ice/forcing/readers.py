@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError
+from ..config import ConfigError
 
 __all__ = ["SeriesForcing", "GriddedForcing", "read_wind_csv", "read_vector_netcdf",
            "read_ice_netcdf"]

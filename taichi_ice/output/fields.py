@@ -1,6 +1,6 @@
 """Output variables, described once, and the writers of a run directory.
 
-:data:`FIELD_VARS` and :data:`PARTICLE_VARS` (and :data:`taichi_ice.series.SERIES_VARS`)
+:data:`FIELD_VARS` and :data:`PARTICLE_VARS` (and :data:`taichi_ice.output.points.SERIES_VARS`)
 give each variable's unit, long name and CF standard name; the NetCDF writers, the
 in-memory dataset of :func:`taichi_ice.run` and the pictures all read them from here.
 
@@ -11,7 +11,7 @@ particles' trajectories, a CF discrete-sampling-geometry file (:class:`TrackSeri
 Each is written through a temporary name and renamed, so a run killed at any moment --
 SIGKILL included -- leaves every file whole: the previous version or the new one.  While a
 run goes, each record of ``fields.nc`` and ``tracks.nc`` is a file of its own, combined at
-the end (:mod:`taichi_ice.records`).
+the end (:mod:`taichi_ice.output.records`).
 """
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .config import EARTH_RADIUS
+from ..config import EARTH_RADIUS
 from .records import Layout, RecordStream, Writer
 
 REFERENCES = ("Wang R., Ji S., Yue Q.: Modified PIC method for numerical simulation of sea "
@@ -63,7 +63,7 @@ OCEAN_VARS = {
 }
 FIELD_VARS.update(OCEAN_VARS)
 
-# per output record, over the momentum solves since the record before (taichi_ice/solvers.py)
+# per output record, over the momentum solves since the record before (taichi_ice/core/solvers.py)
 SOLVER_VARS = {
     "solver_iterations": ("1", "most iterations of a momentum solve since the previous "
                                "record", ""),
@@ -122,8 +122,8 @@ def global_attrs(cfg: dict, extra: dict | None = None) -> dict:
 
     import taichi as ti
 
-    from . import __version__, backend
-    from .config import to_toml
+    from .. import __version__, backend
+    from ..config import to_toml
     state = backend.current()
     arch, fp = state.get("arch", ""), state.get("fp", "")
     taichi = ".".join(map(str, ti.__version__))
@@ -171,7 +171,7 @@ def solver_record(model) -> dict:
     again), for :meth:`FieldSeries.append`."""
     if not solver_names(model):
         return {}
-    from .solvers import take_window
+    from ..core.solvers import take_window
     w = take_window(model.solver_stats)
     return {"solver_iterations": w["iterations_max"], "solver_residual": w["relative_max"],
             "solver_unconverged": w["unconverged"]}
@@ -214,7 +214,7 @@ def var_attrs(model, entry: tuple) -> dict:
 def deformation(model) -> tuple[np.ndarray, np.ndarray]:
     """Divergence and maximum shear strain rate at the cell centres (1/s), (nx, ny) each,
     from the model's current velocities (a kernel: :func:`rheology.deformation_rates`)."""
-    from .kernels import rheology
+    from ..core.kernels import rheology
     g = model.grid
     rheology.deformation_rates(g, g.out_divergence, g.out_shear)
     return g.out_divergence.to_numpy(), g.out_shear.to_numpy()
@@ -263,7 +263,7 @@ def crs_attrs() -> dict:
     """The ``crs`` grid-mapping variable's attributes for the Arctic grid."""
     from pyproj import CRS
 
-    from .arctic import CRS_MODEL
+    from ..domain.arctic import CRS_MODEL
     return {**EPSG3413, "crs_wkt": CRS(CRS_MODEL).to_wkt()}
 
 
@@ -274,7 +274,7 @@ def lonlat_of(model, x, y):
     if kind == "lonlat":
         return model.geography.to_lonlat(x, y)
     if kind == "arctic":
-        from .arctic import lonlat
+        from ..domain.arctic import lonlat
         return lonlat(x, y)
     return None
 
@@ -365,11 +365,11 @@ def static_fields(model) -> dict:
 
 LAND_FRACTION_COMMENT = {
     "arctic": "the share of points about 1 km apart (at least 5 x 5 a cell) that fall on "
-              "land; land_mask is 1 where it is above 0.5 (taichi_ice.arctic.land_fraction)",
+              "land; land_mask is 1 where it is above 0.5 (taichi_ice.domain.arctic.land_fraction)",
     "lonlat": "the share of 5 x 5 points in each cell that fall on land; land_mask is 1 "
               "where it is above 0.5, and also on tidal flats shallower than "
               "ocean.dry_depth and on water not joined to the open boundary "
-              "(taichi_ice.geo.land_fraction)",
+              "(taichi_ice.domain.lonlat.land_fraction)",
 }
 CELL_AREA_LONG_NAME = {
     "arctic": "area of the cell on the WGS 84 ellipsoid",
@@ -446,7 +446,7 @@ def field_names(model, chosen: str = "") -> tuple:
     names += tuple(OCEAN_VARS) if model.tide is not None else ()
     if not chosen.strip():
         return names
-    from .config import ConfigError
+    from ..config import ConfigError
     want = [w.strip() for w in chosen.split(",") if w.strip()]
     bad = [w for w in want if w not in names]
     if bad or len(set(want)) != len(want):
@@ -586,7 +586,7 @@ class _Series:
 class FieldSeries(_Series):
     """Field snapshots on (time, y, x) -- (time, lat, lon) on a lonlat grid: with a run
     directory ``out``, each :meth:`append` writes a record file and :meth:`finish` combines
-    them into ``fields.nc`` (:mod:`taichi_ice.records`); without one, the records are kept
+    them into ``fields.nc`` (:mod:`taichi_ice.output.records`); without one, the records are kept
     in memory (:meth:`dataset`).
 
     Parameters
@@ -723,7 +723,7 @@ class TrackLayout(Layout):
 class TrackSeries(_Series):
     """Particle trajectories, ``tracks.nc`` (:class:`TrackLayout`): every ``stride``-th
     particle by ident (``output.particle_stride``), a record per :meth:`append` -- a record
-    file with a run directory (:mod:`taichi_ice.records`; :meth:`finish` combines them),
+    file with a run directory (:mod:`taichi_ice.output.records`; :meth:`finish` combines them),
     else in memory.
 
     Parameters
@@ -789,7 +789,7 @@ class TrackSeries(_Series):
 
 def particle_state(model, names=None) -> dict[str, np.ndarray]:
     """The particles now, in seeding order: ``names`` (default
-    :data:`taichi_ice.particles.Particles.NAMES`), with ``x``, ``y`` in the fields'
+    :data:`taichi_ice.core.particles.Particles.NAMES`), with ``x``, ``y`` in the fields'
     coordinates and, on a geographic grid, ``lon``, ``lat``."""
     p = model.particles
     d = p.to_numpy() if names is None else p.to_numpy(names)

@@ -63,8 +63,8 @@ def write(run_dir: Path, model, schedule: dict, series=None, attrs: dict | None 
     """Write the checkpoint of ``model`` at its current step; returns its path.
 
     ``schedule``: the simulation's bookkeeping (next output times, initial mass, wall
-    time so far), stored as JSON.  ``series``: a :class:`taichi_ice.series.PointSeries`
-    whose samples are stored too.  ``writer``: a :class:`taichi_ice.records.Writer` that
+    time so far), stored as JSON.  ``series``: a :class:`taichi_ice.output.points.PointSeries`
+    whose samples are stored too.  ``writer``: a :class:`taichi_ice.output.records.Writer` that
     writes the file (after the records before it) from a copy of the state taken now."""
     from .records import write_new
     path = path_for(run_dir, model.steps)
@@ -85,8 +85,8 @@ def write(run_dir: Path, model, schedule: dict, series=None, attrs: dict | None 
 def _capture(model, schedule: dict, series, attrs) -> dict:
     """A copy of everything a checkpoint holds: global attributes, the fields by group,
     the series' samples."""
-    from . import __version__, backend
-    from .config import to_toml
+    from .. import __version__, backend
+    from ..config import to_toml
     state = backend.current()
     kept = {k: v for k, v in (attrs or {}).items() if k != "Conventions"}   # not CF data
     out = {"attrs": {**kept,

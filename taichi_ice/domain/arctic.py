@@ -7,7 +7,7 @@ Seen from above the North Pole the (X, Y) plane is right-handed, so counter-cloc
 the plane is cyclonic.  A model coordinate x in [0, nx dx] is the projected easting
 X = x_min + x, likewise Y = y_min + y, in metres; distances and winds are taken in the
 projected plane (its scale factor is 1 at 70 N, ~0.97 at the pole, ~1.03 at 60 N).
-Arrays are indexed [i, j] with i along x, as on :class:`taichi_ice.grid.Grid`.
+Arrays are indexed [i, j] with i along x, as on :class:`taichi_ice.core.grid.Grid`.
 
 Land is by area: a cell is land when more than half of it is land in the 1 km GLOBE mask
 of ``global-land-mask`` (:func:`land_fraction`: points ~1 km apart, at least 5 x 5 a
@@ -461,7 +461,7 @@ class Geography:
     :meth:`bounds` when asked for (the output).  Particles take their cell's values."""
 
     def __init__(self, cfg: dict):
-        from .config import grid_shape
+        from ..config import grid_shape
         a = cfg["arctic"]
         nx, ny = grid_shape(cfg)
         dx, dy = cfg["grid"]["dx"], cfg["grid"]["dy"]

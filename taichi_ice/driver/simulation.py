@@ -1,6 +1,6 @@
 """A simulation runs a model to its stop time and writes output on a schedule.
 
-The model only knows how to take a step (:mod:`taichi_ice.model`); the simulation owns
+The model only knows how to take a step (:mod:`taichi_ice.core.model`); the simulation owns
 the clock, the output schedule (``output.interval`` seconds of simulated time, plus the
 initial and final states), the writers of the run directory, a NaN check, and the
 summary.
@@ -15,12 +15,13 @@ from pathlib import Path
 import numpy as np
 import taichi as ti
 
-from . import __version__, backend, checkpoint
-from .config import to_toml
-from .model import Model
-from .output import (FieldSeries, TrackSeries, field_names, global_attrs, grid_snapshot,
+from .. import __version__, backend
+from ..config import to_toml
+from ..core.model import Model
+from ..output import checkpoint
+from ..output.fields import (FieldSeries, TrackSeries, field_names, global_attrs, grid_snapshot,
                      particles_dataset, solver_record, write_particles, write_summary)
-from .result import RunResult, decoded, open_run
+from ..output.result import RunResult, decoded, open_run
 
 
 class SimulationError(RuntimeError):
@@ -52,7 +53,7 @@ class DirectoryLock:
             import fcntl
         except ImportError:         # (no flock: Windows) -- no lock
             return self
-        from .config import ConfigError
+        from ..config import ConfigError
         self.out.mkdir(parents=True, exist_ok=True)
         self.key = str(self.out.resolve())
         if self.key in self._held:
@@ -96,7 +97,7 @@ def check_run_dir(out: str | Path) -> None:
 def check_own_dir(out: str | Path, marker: str, what: str, legacy: tuple = ()) -> None:
     """Refuse an ``--out`` that is not new, not empty and not marked by ``marker`` (or
     holding every file of ``legacy``): a typo must not overwrite other work."""
-    from .config import ConfigError
+    from ..config import ConfigError
     out = Path(out)
     if not out.exists():
         return
@@ -134,7 +135,7 @@ class Simulation:
         self.out = Path(out) if out is not None else None
         self.restart = restart
         self.model = Model(cfg)
-        from .series import PointSeries, parse_points
+        from ..output.points import PointSeries, parse_points
         points = parse_points(cfg["output"]["series"])
         self.series = PointSeries(self.model, points) if points else None
         dt = cfg["time"]["dt"]
@@ -153,7 +154,7 @@ class Simulation:
         (``found``: :func:`checkpoint.latest`'s answer, when the caller has it already);
         ``overrides`` may change only :data:`checkpoint.RESUME_KEYS` (``time.duration``
         extends a finished run).  Call after :func:`backend.init`."""
-        from .config import ConfigError, _parse_override, load_case, tomllib
+        from ..config import ConfigError, _parse_override, load_case, tomllib
         path, head = found or checkpoint.latest(run_dir)
         items = [_parse_override(o) for o in overrides or []]
         for section, name, _ in items:
@@ -181,7 +182,7 @@ class Simulation:
         return cls(cfg, run_dir, progress, restart=(path, head))
 
     def run(self) -> RunResult:
-        """Run to the end; returns its output (:class:`taichi_ice.result.RunResult`): the
+        """Run to the end; returns its output (:class:`taichi_ice.output.result.RunResult`): the
         run directory's files, opened lazily, or the same datasets in memory.  The run
         holds its directory (:class:`DirectoryLock`) while it writes."""
         if self.out is None:
@@ -220,7 +221,7 @@ class Simulation:
                 (out / old).unlink(missing_ok=True)
             self._start_log()
         schedule["checkpoint_every"] = o["checkpoint_interval"]
-        from .records import Writer
+        from ..output.records import Writer
         self.writer = Writer(background=o["background"] and out is not None)
         counts = schedule.get("records", {}) if self.restart is not None else {}
         fields = FieldSeries(m, out, self.attrs, keep_until=keep_until,
@@ -238,7 +239,7 @@ class Simulation:
                                   f"{backend.current().get('fp')}, run to t = "
                                   f"{self.cfg['time']['duration']:g} s")
         elif out is not None and self.restart is None:
-            from .records import record_files
+            from ..output.records import record_files
             (out / "tracks.nc").unlink(missing_ok=True)       # an earlier run's
             for _, old in record_files(out, "tracks"):
                 old.unlink()
@@ -351,8 +352,8 @@ class Simulation:
                  f"in {wall:.2f} s wall ({self.summary['particle_steps_per_second']:.4g} "
                  f"particle-steps/s); mass {mass0:.9g} -> {self.summary['mass_final']:.9g} kg")
             if self.cfg["output"]["pictures"]:
-                from .render import PARTICLE_FIELDS, render_run
-                from .result import open_fields
+                from ..viz.render import PARTICLE_FIELDS, render_run
+                from ..output.result import open_fields
                 with open_fields(out, decode_times=False) as ds:
                     render_run(ds, self.cfg, out,
                                particles=None if pds is None else

@@ -1,0 +1,1 @@
+"""Domains: the geography of a case's grid (lonlat, the Arctic)."""

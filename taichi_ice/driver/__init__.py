@@ -1,0 +1,1 @@
+"""Drivers: a simulation, ensembles, the command line."""

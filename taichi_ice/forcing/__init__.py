@@ -1,0 +1,1 @@
+"""Forcing: file readers, in-memory inputs and analytic fields."""

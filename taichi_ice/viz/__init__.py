@@ -1,0 +1,1 @@
+"""Pictures without a display: maps, particle splats, tide figures."""
