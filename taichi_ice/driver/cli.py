@@ -1,6 +1,7 @@
 """Command line: ``taichi-ice run CASE.toml [--out DIR] [--arch A] [--set KEY=VALUE]...``,
 ``taichi-ice run --resume RUN_DIR``, ``taichi-ice render RUN_DIR`` and ``taichi-ice
-ensemble CASE.toml [--members N] [--scheduler ADDRESS] [--workers N] [--out DIR]``.
+ensemble CASE.toml [--members N] [--scheduler ADDRESS] [--workers N] [--out DIR]``
+and ``taichi-ice keys [--markdown]``.
 
 Every user error (bad case, bad option, unavailable backend) is one line on stderr and
 exit code 2, checked before any output directory is created; a run that goes non-finite
@@ -95,6 +96,9 @@ def _parser() -> argparse.ArgumentParser:
     ren.add_argument("run_dir", help="run directory holding fields.nc")
     ren.add_argument("--arch", default="cpu", choices=ARCHS,
                      help="Taichi backend of the particle splats")
+    keys = sub.add_parser("keys", help="print every case key: unit, default, allowed values")
+    keys.add_argument("--markdown", action="store_true",
+                      help="as Markdown tables (the text of docs/case-keys.md)")
     return ap
 
 
@@ -283,6 +287,13 @@ def _warning_lines(caught) -> list[str]:
     return out
 
 
+def _cmd_keys(args) -> int:
+    from ..config import SCHEMA
+    from .keys import markdown, text
+    print(markdown(SCHEMA) if args.markdown else text(SCHEMA), end="")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run a command.  Python warnings (a NumPy overflow on an absurd input, say) are held
     back: after a failure the one-line error is all that is printed, after a success each
@@ -293,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
         warnings.simplefilter("default")
         try:
             code = {"run": _cmd_run, "render": _cmd_render,
-                    "ensemble": _cmd_ensemble}[args.command](args)
+                    "ensemble": _cmd_ensemble, "keys": _cmd_keys}[args.command](args)
         except KeyboardInterrupt:
             code = _fail("interrupted", 130)
     if code == 0:

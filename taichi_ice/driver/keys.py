@@ -1,0 +1,59 @@
+"""The case-key reference, made from the schema: ``taichi-ice keys`` prints it, and
+``docs/case-keys.md`` is its Markdown (``taichi-ice keys --markdown``), so the reference
+cannot drift from what the loader accepts (tests/test_docs.py compares the file)."""
+from __future__ import annotations
+
+import textwrap
+
+HEADER = """# Case keys
+
+Every key of a case file, as `taichi_ice.config` checks it: its unit, default and allowed
+values. Made by `taichi-ice keys --markdown` from the schema; do not edit by hand (a test
+fails when this file and the schema differ). Units are SI; a key left out takes its
+default; an unknown key, a wrong type or a value out of range is a one-line error.
+"""
+
+
+def _default(key) -> str:
+    d = key.default
+    if d is None:
+        return "(derived)"
+    if isinstance(d, bool):
+        return "true" if d else "false"
+    if isinstance(d, str):
+        return f'"{d}"'
+    if isinstance(d, float):
+        return f"{d:g}"
+    return str(d)
+
+
+def _rows(schema):
+    for section, keys in schema.items():
+        for name, key in keys.items():
+            yield f"{section}.{name}", key
+
+
+def markdown(schema) -> str:
+    """The reference as Markdown: a table per section."""
+    out = [HEADER]
+    for section, keys in schema.items():
+        out.append(f"\n## [{section}]\n")
+        out.append("| key | unit | default | allowed | meaning |")
+        out.append("|---|---|---|---|---|")
+        for name, key in keys.items():
+            cells = (f"`{section}.{name}`", key.unit, f"`{_default(key)}`", key.allowed(),
+                     key.doc)
+            out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def text(schema, width: int = 88) -> str:
+    """The reference for a terminal: a key a line, its meaning indented below."""
+    out = []
+    for full, key in _rows(schema):
+        unit = f" [{key.unit}]" if key.unit else ""
+        out.append(f"{full}{unit} = {_default(key)}   ({key.allowed()})")
+        if key.doc:
+            out.extend(textwrap.wrap(key.doc, width, initial_indent="    ",
+                                     subsequent_indent="    "))
+    return "\n".join(out) + "\n"
