@@ -81,7 +81,7 @@ def lonlat_model(overrides=()):
 
 
 def snap(model, t):
-    from taichi_ice.output.fields import ICE_FIELDS
+    from taichi_ice.output.registry import ICE_FIELDS
     nx, ny = len(model.grid.x_centres()), len(model.grid.y_centres())
     return {k: np.full((ny, nx), t + i) for i, k in enumerate(ICE_FIELDS)}
 
@@ -279,7 +279,8 @@ def test_lonlat_land_fraction_keeps_5x5_points():
 
 def test_field_series_writes_the_chosen_variables(tmp_path):
     from taichi_ice.config import ConfigError
-    from taichi_ice.output.fields import FieldSeries, field_names
+    from taichi_ice.output.fields import FieldSeries
+    from taichi_ice.output.variables import field_names
     m = fake_model()
     names = field_names(m, " u, thickness ")
     assert names == ("thickness", "u")                 # the file's order

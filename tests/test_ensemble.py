@@ -16,9 +16,9 @@ import xarray as xr
 from conftest import ROOT
 from taichi_ice import backend
 from taichi_ice.config import ConfigError
-from taichi_ice.driver.ensemble import (ar1_series, load_ensemble, members_of,
-                                 write_wind_series)
-from taichi_ice.forcing.readers import read_wind_csv
+from taichi_ice.driver.members import (ar1_series, load_ensemble, members_of,
+                                       write_wind_series)
+from taichi_ice.forcing.series import read_wind_csv
 
 # a 10 x 10 basin, a 10 km square floe, 30 steps: a member takes seconds
 BASE = """
@@ -208,7 +208,7 @@ def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_ta
     member.json (a worker died in it): the member resumes there and ends bit for bit
     with the member run straight through."""
     from taichi_ice.config import load_case
-    from taichi_ice.driver.ensemble import run_member
+    from taichi_ice.driver.worker import run_member
     from taichi_ice.driver.simulation import Simulation
     case = _case(tmp_path, "")
     over = {"wind.speed": 12.0, "output.checkpoint_interval": 600.0}

@@ -13,8 +13,8 @@ import pytest
 import xarray as xr
 
 from taichi_ice.config import ConfigError
-from taichi_ice.forcing.readers import (GriddedForcing, SeriesForcing, read_ice_netcdf,
-                                read_vector_netcdf, read_wind_csv)
+from taichi_ice.forcing.gridded import GriddedForcing, read_ice_netcdf, read_vector_netcdf
+from taichi_ice.forcing.series import SeriesForcing, read_wind_csv
 from taichi_ice.domain.lonlat import read_bathymetry
 
 UTC = timezone.utc

@@ -9,7 +9,7 @@ import pytest
 
 from conftest import FIXED_SOLVE, ROOT
 from taichi_ice.config import ConfigError
-from taichi_ice.forcing.readers import read_vector_netcdf
+from taichi_ice.forcing.gridded import read_vector_netcdf
 from taichi_ice.forcing.netcdf3 import truncation
 
 CLASSIC = ("NETCDF3_CLASSIC", "NETCDF3_64BIT_OFFSET", "NETCDF3_64BIT_DATA")

@@ -43,7 +43,7 @@ def standin(cells: int, dx: float = 2500.0):
 
 def fields(model, k: int, rng) -> dict:
     """Record ``k``'s ten fields, (ny, nx) each."""
-    from taichi_ice.output.fields import ICE_FIELDS, SINGLE
+    from taichi_ice.output.registry import ICE_FIELDS, SINGLE
     n = len(model.grid.x_centres())
     s = np.linspace(0.0, 6.0, n)
     phase = 0.05 * k
@@ -83,7 +83,7 @@ def one(cells: int, records: int, complevel: int) -> dict:
         combine = time.perf_counter() - t0
         total = os.path.getsize(path)
     tenth = max(1, records // 10)
-    from taichi_ice.output.fields import ICE_FIELDS, SINGLE
+    from taichi_ice.output.registry import ICE_FIELDS, SINGLE
     raw = sum(cells * cells * (4 if k in SINGLE else 8) for k in ICE_FIELDS)
     return {"cells": cells, "records": records, "complevel": complevel,
             "median_s": statistics.median(times),

@@ -30,6 +30,7 @@ from .grid import Grid
 from .kernels import advection, momentum, rheology, sph, transfer
 from .kernels.funcs import x_scale
 from .particles import Particles, lattice
+from .timers import PhaseTimers
 
 
 @ti.data_oriented
@@ -194,7 +195,8 @@ class Model:
         self.reorder_interval = cfg["solver"]["reorder_interval"]
         self.time = 0.0
         self.steps = 0
-        self.launches = 0                       # kernel launches by step()
+        self.launches = 0                       # kernel launches (step, stage_calls)
+        self.timers = PhaseTimers()             # step()'s named phases, off (half_step)
         if cfg["ice"]["file"] and self.ice_enabled:
             h_cell, n_cell = self._ice_from_file(cfg["ice"]["file"])
         self.tide = None
@@ -279,7 +281,8 @@ class Model:
 
     def _forcing_files(self, cfg: dict) -> None:
         """Uniform forcing from the case keys, then the forcing objects of the run."""
-        from ..forcing import readers as forcing
+        from ..forcing.gridded import read_vector_netcdf
+        from ..forcing.series import read_wind_csv
         self.wind_scale = cfg["wind"]["scale"]
         self.wind_base = wind_vector(cfg["wind"]["speed"] * self.wind_scale,
                                      cfg["wind"]["direction"])
@@ -300,20 +303,20 @@ class Model:
             if not path:
                 continue
             if key == "wind" and path.lower().endswith((".csv", ".txt")):
-                obj = forcing.read_wind_csv(path, "wind.file", self.start, duration)
+                obj = read_wind_csv(path, "wind.file", self.start, duration)
             else:
                 if cfg["domain"]["kind"] == "arctic":
                     raise ConfigError(f"{path} ({key}.file): gridded forcing is not available "
                                       "for domain.kind = 'arctic'; allowed: a basin or lonlat "
                                       "domain (or a CSV wind series)")
-                obj = forcing.read_vector_netcdf(path, f"{key}.file", key, self.start, duration,
-                                                 self.coords)
+                obj = read_vector_netcdf(path, f"{key}.file", key, self.start, duration,
+                                         self.coords)
                 (ux, uy), (vx, vy) = self.face_positions()
                 obj.prepare("u", ux, uy, "u")
                 obj.prepare("v", vx, vy, "v")
             setattr(self, name, obj)
         if cfg["wind"]["perturbation"]:
-            self.wind_perturbation = forcing.read_wind_csv(
+            self.wind_perturbation = read_wind_csv(
                 cfg["wind"]["perturbation"], "wind.perturbation", self.start, duration)
 
     def _file_points(self, x, y):
@@ -337,13 +340,13 @@ class Model:
         return self._file_points((np.arange(g.nx) + 0.5) * g.dx, (np.arange(g.ny) + 0.5) * g.dy)
 
     def _ice_from_file(self, path: str):
-        from ..forcing import readers as forcing
+        from ..forcing.gridded import read_ice_netcdf
         X, Y = self.cell_positions()
         water = self.land_mask == 0
         h = np.zeros(X.shape)
         n = np.zeros(X.shape)
-        h[water], n[water] = forcing.read_ice_netcdf(path, "ice.file", self.coords, X[water],
-                                                     Y[water])
+        h[water], n[water] = read_ice_netcdf(path, "ice.file", self.coords, X[water],
+                                             Y[water])
         return h, n
 
     def update_forcing(self) -> None:
@@ -390,20 +393,26 @@ class Model:
         g.current_v.fill(current_v)
 
     def step(self) -> None:
-        """Advance the model by one time step dt: two half-steps."""
+        """Advance the model by one time step dt: the forcing at mid-step, two
+        half-steps, and every ``solver.reorder_interval`` steps the particle arrays put
+        in bin order.  Its phases are timed by ``self.timers`` (see :meth:`half_step`)."""
+        timers = self.timers
         if not self.ice_enabled:
             self.steps += 1
             self.time = self.steps * self.dt
-            self.tide.advance_to(self.time)
+            with timers["forcing"]:
+                self.tide.advance_to(self.time)
             return
-        self.update_forcing()
+        with timers["forcing"]:
+            self.update_forcing()
         self.half_step(first=True)
         self.half_step(first=False)
         self.steps += 1
         self.time = self.steps * self.dt
         if (self.particles is not None and self.reorder_interval
                 and self.steps % self.reorder_interval == 0):
-            self.reorder()
+            with timers["reorder"]:
+                self.reorder()
 
     def reorder(self) -> None:
         """Put the particle arrays into bin order (valid right after a half-step)."""
@@ -415,23 +424,90 @@ class Model:
 
     def half_step(self, first: bool) -> None:
         """One half-step of dt/2; ``first`` starts the momentum sweeps with U (x-lines),
-        otherwise with V (y-lines)."""
+        otherwise with V (y-lines).
+
+        The named phases of a step, each timed by ``self.timers[name]``
+        (:mod:`taichi_ice.core.timers`; off by default, ``self.timers.enable()``):
+
+        ``"forcing"``    (in :meth:`step`, once a step) wind, current and tide at the
+                         middle of the step (:meth:`update_forcing`); without ice, the
+                         tide model's step
+        ``"p2g"``        particles -> grid: mass, concentration, strength (Eq. 6-9), and
+                         U^n kept; one kernel.  Eulerian: M and P from the grid's h, N
+        ``"momentum"``   the solver's solve of Eq. 10-13 (none with prescribed dynamics)
+        ``"transport"``  grid -> particles and on: G2P, drift, cell lists, SPH density,
+                         thickness and concentration (Eq. 14-20); one kernel.  Eulerian:
+                         h and N advected, the cap N <= N_max
+        ``"reorder"``    (in :meth:`step`, every ``solver.reorder_interval`` steps) the
+                         particle arrays in bin order
+
+        :meth:`stage_calls` splits "p2g" and "transport" into their unfused kernels."""
         g, p, law, phys = self.grid, self.particles, self.law, self.phys
         dt = 0.5 * self.dt
-        launch = self._launch
-        if self.eulerian:
-            launch(advection.grid_begin, g, law, phys)      # M and P from the grid's h, N
-        else:
-            launch(_begin_half_step, g, p, law, phys)       # P2G
+        launch, timers = self._launch, self.timers
+        with timers["p2g"]:
+            if self.eulerian:
+                launch(advection.grid_begin, g, law, phys)  # M and P from the grid's h, N
+            else:
+                launch(_begin_half_step, g, p, law, phys)   # P2G
         if self.solver is not None:                         # the momentum balance
-            res = self.solver.solve(dt, first)
+            with timers["momentum"]:
+                res = self.solver.solve(dt, first)
             solvers.record(self.solver_stats, res)
             if not res.converged:
                 self.last_unconverged = res
-        if self.eulerian:                                   # h, N advected, ridging cap
-            launch(advection.transport, g, phys, dt, self.order, first)
+        with timers["transport"]:
+            if self.eulerian:                               # h, N advected, ridging cap
+                launch(advection.transport, g, phys, dt, self.order, first)
+            else:
+                launch(_end_half_step, g, p, phys, dt)      # G2P, drift, density, ice
+
+    def stage_calls(self, first: bool = True, solve: bool = True,
+                    move_particles: bool = True) -> dict:
+        """The half-step split into its stages, one callable each, in the half-step's
+        order, for timing them one by one (tools/phases.py, tools/bench.py); a step runs
+        the fused kernels of :meth:`half_step`.  Called in order, they do a half-step's
+        work (the same kernels' maths); their launches count in ``launches``.
+
+        Particles: ``"p2g"`` (the step's own kernel), ``"momentum"`` (the solver's solve;
+        its statistics are not recorded), then the "transport" kernel's work as five
+        kernels: ``"g2p"``, ``"drift"``, ``"binning"`` (cell lists), ``"density"`` (SPH
+        density and smoothing length), ``"thickness"`` (h_i and N).  Eulerian:
+        ``"p2g"``, ``"momentum"``, ``"transport"``, one kernel each as in a step.
+
+        ``first`` : the half-step's sweep order (x-lines first).
+        ``solve=False`` : instead of the solve, a fixed share of its work, the same at
+            every call: ``"viscosities"`` (Eq. 2-5, one launch) and ``"sweeps"`` (one
+            Picard iteration: the red and black x- and y-lines, four launches).
+        ``move_particles=False`` : the drift by a zero time step (the same work; the
+            particles stay put), so that the stages can be repeated on one state.
+        """
+        if not self.ice_enabled:
+            return {}
+        g, p, law, phys = self.grid, self.particles, self.law, self.phys
+        dt = 0.5 * self.dt
+        launch = self._launch
+        calls = {}
+        if self.eulerian:
+            calls["p2g"] = lambda: launch(advection.grid_begin, g, law, phys)
         else:
-            launch(_end_half_step, g, p, phys, dt)          # G2P, drift, density, ice
+            calls["p2g"] = lambda: launch(_begin_half_step, g, p, law, phys)
+        if self.solver is not None and solve:
+            calls["momentum"] = lambda: self.solver.solve(dt, first)
+        elif self.solver is not None:
+            calls["viscosities"] = lambda: launch(rheology.viscosities, g, law, phys)
+            calls["sweeps"] = lambda: solvers.sweeps(self, dt, first)
+        if self.eulerian:
+            calls["transport"] = lambda: launch(advection.transport, g, phys, dt, self.order,
+                                                first)
+            return calls
+        drift_dt = dt if move_particles else 0.0
+        calls["g2p"] = lambda: launch(transfer.g2p, g, p)
+        calls["drift"] = lambda: launch(transfer.drift, g, p, drift_dt)
+        calls["binning"] = lambda: launch(sph.bin_particles, g, p)
+        calls["density"] = lambda: launch(sph.density, g, p, phys)
+        calls["thickness"] = lambda: launch(sph.thickness, p, phys)
+        return calls
 
     # -- diagnostics -------------------------------------------------------------------
     def check_particles(self, cfl_max: float) -> str | None:

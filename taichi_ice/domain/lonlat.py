@@ -22,9 +22,8 @@ import math
 
 import numpy as np
 
-from ..config import EARTH_RADIUS, ConfigError
+from ..config import EARTH_RADIUS, OMEGA, ConfigError
 
-OMEGA = 7.2921e-5          # Earth's rotation rate (1/s)
 SUBSAMPLE = 5              # coastline points per cell side
 LAND_THRESHOLD = 0.5       # a cell is land when more than this fraction of it is
 CHUNK = 1 << 22            # coastline points at a time (bounds the memory)
@@ -93,7 +92,7 @@ def read_bathymetry(path: str, key: str = "ocean.bathymetry"):
     <= 0 are land.  Returns depth as (nlon, nlat)."""
     import xarray as xr
 
-    from ..forcing.readers import unit_converter
+    from ..forcing.units import unit_converter
     from ..forcing.netcdf3 import truncation
     where = f"{path} ({key})"
     try:

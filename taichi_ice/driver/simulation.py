@@ -19,9 +19,10 @@ from .. import __version__, backend
 from ..config import to_toml
 from ..core.model import Model
 from ..output import checkpoint
-from ..output.fields import (FieldSeries, TrackSeries, field_names, global_attrs, grid_snapshot,
-                     particles_dataset, solver_record, write_particles, write_summary)
+from ..output.fields import (FieldSeries, TrackSeries, grid_snapshot, particles_dataset,
+                             solver_record, write_particles, write_summary)
 from ..output.result import RunResult, decoded, open_run
+from ..output.variables import field_names, global_attrs
 
 
 class SimulationError(RuntimeError):

@@ -20,6 +20,8 @@ import numpy as np
 import taichi as ti
 from taichi.lang.field import ScalarField
 
+from .records import CheckpointError
+
 FORMAT = 1
 DIRNAME = "checkpoints"
 KEEP = 2
@@ -28,10 +30,6 @@ RESUME_KEYS = (("time", "duration"), ("output", "checkpoint_interval"), ("output
                ("output", "combine"), ("output", "background"),
                ("solver", "check_interval"), ("solver", "cfl_max"),
                ("solver", "stop_unconverged"))
-
-
-class CheckpointError(RuntimeError):
-    """No usable checkpoint; the message is one line."""
 
 
 _NP = {ti.f64: np.float64, ti.f32: np.float32, ti.i32: np.int32, ti.i8: np.int8}

@@ -9,14 +9,13 @@ and current are bilinear in the tide model's cell-centre fields.  Each point is 
 ``series_<name>.nc`` and drawn in ``series_<name>.png``.
 """
 import math
-import re
 from pathlib import Path
 
 import numpy as np
 import taichi as ti
 import xarray as xr
 
-from ..config import ConfigError
+from ..config import ConfigError, parse_points  # noqa: F401  (parse_points: its home is config)
 from ..core.kernels.funcs import x_scale
 
 
@@ -54,26 +53,6 @@ SERIES_VARS = {
     "u_ocean": ("m s-1", "depth-averaged current, x-component", "sea_water_x_velocity"),
     "v_ocean": ("m s-1", "depth-averaged current, y-component", "sea_water_y_velocity"),
 }
-
-_POINT = re.compile(r"^\s*([A-Za-z0-9_.\-]+)\s*@\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*$")
-
-
-def parse_points(text: str, src: str = "case") -> list:
-    """``"NAME@X,Y; NAME2@X,Y"`` -> [(name, X, Y)]: degrees (lon, lat) on a lonlat grid,
-    projected metres otherwise."""
-    out = []
-    for item in [t for t in text.split(";") if t.strip()]:
-        m = _POINT.match(item)
-        if not m:
-            raise ConfigError(f"{src}: key 'output.series' item {item.strip()!r}; allowed: "
-                              "NAME@X,Y separated by ';' (e.g. JZ20-2@121.35,40.5)")
-        out.append((m.group(1), float(m.group(2)), float(m.group(3))))
-    names = [p[0] for p in out]
-    if len(set(names)) != len(names):
-        raise ConfigError(f"{src}: key 'output.series' repeats a point name; allowed: "
-                          "distinct names")
-    return out
-
 
 class PointSeries:
     """Samples of the model at named points, taken by :meth:`sample`."""
@@ -156,8 +135,8 @@ class PointSeries:
         scalar ``station_name`` with ``cf_role = "timeseries_id"`` and the point's ``lon``,
         ``lat`` on a lonlat grid, ``x``, ``y`` -- plus ``lon``, ``lat`` and the ``crs``
         grid mapping on the Arctic one -- as coordinates of every variable)."""
-        from .fields import (crs_attrs, lonlat_of, position_attrs, time_attrs, var_attrs,
-                             without_coordinates)
+        from .fields import without_coordinates
+        from .variables import crs_attrs, lonlat_of, position_attrs, time_attrs, var_attrs
         out = {}
         kind = self.model.cfg["domain"]["kind"]
         pos_attrs = position_attrs(self.model, "station")

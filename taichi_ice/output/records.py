@@ -106,6 +106,12 @@ def _space(path: Path) -> str:
     return "the disk is full" if free < (1 << 20) else f"{free / 1e6:.0f} MB free on the disk"
 
 
+class CheckpointError(RuntimeError):
+    """No usable checkpoint, or a run's files that do not match it, on resume; the
+    message is one line.  (Here, where the resume checks the record files, rather than in
+    :mod:`taichi_ice.output.checkpoint`, which writes through this module.)"""
+
+
 class Layout:
     """What a stream's files hold: subclasses give the structure of a new file
     (:meth:`create`), and put and get one record (:meth:`put`, :meth:`get`); the record
@@ -164,7 +170,6 @@ class RecordStream:
             return
         self._reconcile(keep_until)
         if expect is not None and self.count < expect:
-            from .checkpoint import CheckpointError
             raise CheckpointError(
                 f"--resume {self.out}: {stem}.nc and records/ hold {self.count} of the "
                 f"{expect} records written before the checkpoint's t = {keep_until:g} s "
@@ -175,8 +180,7 @@ class RecordStream:
         """Keep the records at times up to ``keep_until``; a file that cannot be read, or
         a record missing before that time, stops the resume with one line (they are not
         computed again, so dropping them would lose output silently)."""
-        from .checkpoint import CheckpointError
-        from .fields import continued_attrs
+        from .variables import continued_attrs
         limit = keep_until + 1e-12 * abs(keep_until)
 
         def read(path):

@@ -7,7 +7,8 @@ the width-averaged thickness at several times against the analytic ridge of Eq. 
 log scale (linear kinematic features).  With particle data (in memory or
 ``particles.nc``): ``particles_thickness.png`` and ``particles_concentration.png``, splatted in Taichi (:mod:`taichi_ice.viz.splat`) at exactly
 the image's pixel size, and ``particles_*_figure.png``, the same picture on axes in km with
-a colour bar.
+a colour bar.  The axes, the land and the writing that every map shares are in
+:mod:`taichi_ice.viz.maps`; the tide and lonlat figures in :mod:`taichi_ice.viz.tide_figures`.
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..core.analytic import ridge_profile  # noqa: E402
-from .splat import LAND  # noqa: E402  (one land colour for maps and splats)
+from .maps import land_overlay, map_axes, save_map, seconds  # noqa: E402
 
 
 def is_ridging_case(cfg: dict) -> bool:
@@ -32,32 +33,6 @@ def is_ridging_case(cfg: dict) -> bool:
             and along_x(cfg["wind"]["speed"], cfg["wind"]["direction"])
             and along_x(cfg["current"]["speed"], cfg["current"]["direction"])
             and (cfg["wind"]["speed"] > 0.0 or cfg["current"]["speed"] > 0.0))
-
-
-def seconds(ds) -> np.ndarray:
-    """Output times in seconds since the run start, whether decoded to dates or not."""
-    t = ds["time"].values
-    if np.issubdtype(t.dtype, np.datetime64):
-        return (t - t[0]).astype("timedelta64[ms]").astype(float) / 1000.0
-    return np.asarray(t, float)
-
-
-def map_axes(ds):
-    """(x, y, xlabel, ylabel, aspect) of a fields dataset's map: km, or degrees with the
-    aspect of the middle latitude."""
-    if "lon" in ds.dims:
-        lat0 = float(np.mean(ds["lat"].values))
-        return (ds["lon"].values, ds["lat"].values, "longitude (degrees east)",
-                "latitude (degrees north)", 1.0 / math.cos(math.radians(lat0)))
-    return ds["x"].values / 1000.0, ds["y"].values / 1000.0, "x (km)", "y (km)", "equal"
-
-
-def land_overlay(ax, ds, x, y) -> None:
-    """Land cells of a map in the one land colour (none when the grid has no land)."""
-    if "land_mask" in ds and int(ds["land_mask"].max()) > 0:
-        land = ds["land_mask"].values
-        ax.pcolormesh(x, y, np.where(land > 0, 1.0, np.nan), shading="nearest",
-                      cmap=matplotlib.colors.ListedColormap([LAND]), vmin=0.0, vmax=1.0)
 
 
 def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
@@ -104,17 +79,6 @@ def shear_map(ds, index: int, path: Path, title: str = "") -> Path:
     t = float(seconds(ds)[index])
     ax.set_title(f"{title}  shear, t = {t / 3600:.2f} h")
     return save_map(fig, ax, path, xlabel, ylabel, aspect)
-
-
-def save_map(fig, ax, path: Path, xlabel: str, ylabel: str, aspect) -> Path:
-    """Label a map's axes, keep its aspect, write it and close it."""
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_aspect(aspect)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
 
 
 def ridge_figure(ds, cfg: dict, path: Path) -> dict:

@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..ocean.tide import channel_amplitude, fit_amplitude  # noqa: E402
-from .render import land_overlay, map_axes, save_map, seconds  # noqa: E402
+from .maps import land_overlay, map_axes, save_map, seconds  # noqa: E402
 
 
 def is_channel(cfg: dict) -> bool:
@@ -66,7 +66,7 @@ def channel_figure(fit: dict, cfg: dict, path: Path) -> Path:
 
 
 def _land(ax, ds, x, y):
-    """The land of :func:`render.land_overlay` with its coastline drawn."""
+    """The land of :func:`maps.land_overlay` with its coastline drawn."""
     land_overlay(ax, ds, x, y)
     if "land_mask" in ds and int(ds["land_mask"].max()) > 0:
         ax.contour(x, y, ds["land_mask"].values, levels=[0.5], colors="k", linewidths=0.6)

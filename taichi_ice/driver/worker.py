@@ -1,0 +1,183 @@
+"""The ensemble's Dask tasks, run in the worker processes: :func:`run_member` (one
+member into its run directory), :func:`probe_backend` (whether this worker can start
+the backend) and :func:`write_part` (a member's fields into its region of the combined
+Zarr store); and the reading of a member's output, which the driver shares.
+
+Dask pickles these tasks by reference (module and name): they stay module-level
+functions of this module, which imports nothing of the driver side
+(:mod:`taichi_ice.driver.ensemble`) or of the description
+(:mod:`taichi_ice.driver.members`).
+"""
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time as _time
+from pathlib import Path
+
+import numpy as np
+
+from ..config import ConfigError, load_case
+
+_RUN_LOCK = threading.Lock()       # a worker with several threads runs one member at a time
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    if isinstance(exc, ConfigError) or type(exc).__name__ in ("SimulationError",
+                                                              "CheckpointError"):
+        return text
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _gpu_slot(job: dict) -> None:
+    """On a LocalCluster with GPUs: worker k takes GPU k mod n (before Taichi starts)."""
+    from .. import backend
+    if job["arch"] != "cuda" or not job.get("gpus") or backend.current() \
+            or "CUDA_VISIBLE_DEVICES" in os.environ:
+        return
+    try:
+        from distributed import get_worker
+        name = get_worker().name
+    except (ImportError, ValueError):
+        return
+    if isinstance(name, int):
+        os.environ["CUDA_VISIBLE_DEVICES"] = str(name % job["gpus"])
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=str) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def run_member(job: dict) -> dict:
+    """Run one member in this worker process (a Dask task): Taichi is initialised on the
+    first call, the run goes to ``job["out"]``; its record ``member.json`` says done or
+    failed.  A run killed half-way (its directory has no record) continues from its
+    newest checkpoint when that belongs to the same configuration."""
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")
+    os.environ.setdefault("TI_LOG_LEVEL", "warn")
+    with _RUN_LOCK:
+        t0 = _time.perf_counter()
+        out = Path(job["out"])
+        record = {"index": job["index"], "overrides": job.get("recorded", job["overrides"]),
+                  "status": "failed",
+                  "host": _host(), "pid": os.getpid()}
+        restarted = out.is_dir() and any(out.iterdir())
+        try:
+            from .. import backend
+            from ..output import checkpoint
+            from ..config import to_toml
+            from .simulation import Simulation
+            _gpu_slot(job)
+            backend.init(job["arch"], job["fp"], threads=job.get("threads"))
+            overrides = dict(job["overrides"])
+            if not job["pictures"]:
+                overrides["output.pictures"] = False
+            cfg = load_case(job["case"], overrides)
+            sim = None
+            if restarted:
+                try:
+                    path, head = checkpoint.latest(out)
+                    if head["configuration"] == to_toml(cfg):
+                        sim = Simulation(cfg, out, restart=(path, head))
+                        record["resumed_from"] = path.name
+                except (checkpoint.CheckpointError, KeyError, OSError):
+                    sim = None
+            if sim is None:
+                sim = Simulation(cfg, out)
+            sim.run()
+            record.update(status="done", summary=sim.summary)
+            del sim
+        except Exception as exc:        # reported as the member's failure, others go on
+            record["error"] = _one_line(exc)
+        finally:
+            _release()
+        record["restarted"] = restarted
+        record["wall_seconds"] = _time.perf_counter() - t0
+        if out.is_dir():
+            _write_json(out / "member.json", record)
+        return record
+
+
+def probe_backend(job: dict) -> str | None:
+    """Initialise Taichi on a worker as a member would; None, or why it cannot."""
+    from .. import backend
+    with _RUN_LOCK:
+        try:
+            _gpu_slot(job)
+            backend.init(job["arch"], job["fp"], threads=job.get("threads"))
+        except Exception as exc:
+            return _one_line(exc)
+        finally:
+            _release()
+    return None
+
+
+def _release() -> None:
+    """Free a member's Taichi fields (``ti.reset``: Taichi frees fields no other way);
+    the next member initialises the same backend again and finds its kernels in the
+    offline cache, as after :func:`taichi_ice.backend.restart`."""
+    from .. import backend
+    backend.reset()
+
+
+def _host() -> str:
+    import socket
+    return socket.gethostname()
+
+
+def write_part(store: str, index: int, run_dir: str, times: list, series_times: list | None,
+               stations: list) -> str | None:
+    """Write member ``index``'s fields (and point series) into its region of the
+    combined Zarr store (a Dask task, on any worker that sees ``run_dir``); None, or why
+    the member cannot join."""
+    try:
+        part = _member_dataset(Path(run_dir), stations)
+    except (OSError, ValueError, KeyError) as exc:
+        return f"its output cannot be read ({_one_line(exc)})"
+    for dim, ref, what in (("time", times, "output"), ("series_time", series_times,
+                                                       "point-series")):
+        if ref is not None and (part.sizes.get(dim) != len(ref) or not np.array_equal(
+                _seconds(part[dim]), np.asarray(ref, float))):
+            return f"its {what} times differ from the ensemble's"
+    keep = [v for v in part.data_vars if "time" in part[v].dims or "series_time" in part[v].dims]
+    part = part[keep].drop_vars([c for c in part.coords], errors="ignore")
+    part = part.expand_dims(member=1)
+    part.to_zarr(store, region={"member": slice(index, index + 1)}, mode="r+",
+                 zarr_format=2, consolidated=False)
+    return None
+
+
+def _seconds(t) -> np.ndarray:
+    """Times as float seconds (since 0 or since the first, for datetimes: only their
+    spacing and identity matter here)."""
+    v = np.asarray(t.values)
+    if np.issubdtype(v.dtype, np.datetime64):
+        return (v - np.datetime64("1970-01-01")).astype("timedelta64[ms]").astype(float) / 1e3
+    return v.astype(float)
+
+
+def _member_dataset(run_dir: Path, stations: list):
+    """The fields of a member, with its point series (``series_<var>`` on
+    (station, series_time)) joined."""
+    import xarray as xr
+
+    from ..output.result import open_fields
+    with open_fields(run_dir) as ds:              # (also with output.combine = false)
+        ds = ds.load()
+    if stations:
+        parts = []
+        for name in stations:
+            with xr.open_dataset(run_dir / f"series_{name}.nc") as s:
+                s = s.load()
+            keep = [v for v in s.data_vars if s[v].dims == ("time",)]
+            parts.append(s[keep].drop_vars([c for c in s.coords if c != "time"]))
+        ser = xr.concat(parts, dim="station").rename({"time": "series_time"})
+        ser = ser.assign_coords(station=("station", np.array(stations, dtype=object),
+                                         {"long_name": "output point (output.series)"}))
+        ser = ser.rename({v: f"series_{v}" for v in ser.data_vars})
+        ds = ds.merge(ser, compat="override", combine_attrs="override")   # fields' attrs
+    return ds
