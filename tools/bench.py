@@ -10,10 +10,12 @@
 
 The basin is square, ``--per-cell`` squared particles per 1 km cell, compact 0.5 m ice
 (Shen strength) under a 10 m/s wind from 240 degrees, with Coriolis.  After ``--warm``
-steps (compilation, a moving ice cover), it times ``--steps`` steps of the fused model
-half-steps (median of the half-steps, each synchronised) and then the same half-step
-split into one kernel per phase.  ``--table`` runs each N in a fresh process (so each
-row's peak RSS is its own).  ``--peers`` runs the transfer phases written plainly in
+steps (compilation, a moving ice cover), it times ``--steps`` steps as the model runs
+them, fused, with its phase timers on (``Model.timers``, each phase synchronised:
+``step_phases``; the median step over two is the half-step's time), and then the same
+half-step split into one kernel per phase (``Model.stage_calls``), each timed on its own
+(``phases``).  ``--table`` runs each N in a fresh process (so each row's peak RSS is its
+own).  ``--peers`` runs the transfer phases written plainly in
 NumPy and Numba (``tools/baselines.py``) on the same particles, checks they agree with
 taichi_ice and prints the time ratios.  ``--p2g`` chooses the P2G scatter strategy.
 ``--output`` times the writer of fields.nc against the record count and the grid size
@@ -40,11 +42,12 @@ import taichi as ti  # noqa: E402
 
 from taichi_ice import backend  # noqa: E402
 from taichi_ice.config import SCHEMA, load_case  # noqa: E402
-from taichi_ice.core.kernels import sph, transfer  # noqa: E402
 from taichi_ice.core.model import Model  # noqa: E402
 from taichi_ice.core.particles import bytes_per_particle  # noqa: E402
+from taichi_ice.core.timers import PhaseTimers  # noqa: E402
 
 PHASES = ("p2g", "momentum", "g2p", "drift", "sort", "density", "thickness")
+STAGE = {"sort": "binning"}          # a phase of PHASES -> its name in Model.stage_calls
 TABLE_N = {"cpu": (1e4, 1e5, 1e6, 1e7), "gpu": (1e6, 1e7, 1e8)}
 
 
@@ -66,11 +69,6 @@ def basin(particles: float, per_cell: int, p2g: str, deterministic: bool = False
 
 
 @ti.kernel
-def _p2g(g: ti.template(), p: ti.template(), law: ti.template(), phys: ti.template()):
-    transfer.p2g_stage(g, p, law, phys)
-
-
-@ti.kernel
 def _strength(p: ti.template(), law: ti.template()):
     for k in range(p.n):     # per-particle strength resultant, for the baselines
         p.scratch[k] = p.mass[k] * law.particle_factor(p.ice_thickness[k],
@@ -86,16 +84,11 @@ def _timed(fn) -> float:
 
 
 def phase_calls(m: Model, first: bool) -> dict:
-    """The half-step as one callable per phase (the fused kernels do the same work)."""
-    g, p, law, phys = m.grid, m.particles, m.law, m.phys
-    dt = 0.5 * m.dt
-    # momentum: the model's own solver, stopped as in a run
-    return {"p2g": lambda: _p2g(g, p, law, phys),
-            "momentum": lambda: m.solver.solve(dt, first),
-            "g2p": lambda: transfer.g2p(g, p), "drift": lambda: transfer.drift(g, p, dt),
-            "sort": lambda: sph.bin_particles(g, p),
-            "density": lambda: sph.density(g, p, phys),
-            "thickness": lambda: sph.thickness(p, phys)}
+    """The half-step as one callable per phase of PHASES: the model's unfused stages
+    (``Model.stage_calls``: the fused kernels' work, one kernel each; momentum: the
+    model's own solver, stopped as in a run)."""
+    stages = m.stage_calls(first)
+    return {k: stages[STAGE.get(k, k)] for k in PHASES}
 
 
 def measure(args) -> tuple[dict, Model]:
@@ -104,31 +97,37 @@ def measure(args) -> tuple[dict, Model]:
     m = Model(cfg)
     for _ in range(args.warm):
         m.step()
-    ti.sync()
-    halves, launches0 = [], m.launches
+    if m.reorder_interval:
+        m.reorder()                                 # compiled before it is timed
+    steps, launches0 = [], m.launches
     solves0, iterations0 = m.solver_stats["solves"], m.solver_stats["iterations"]
+    m.timers.reset()
+    m.timers.enable()
     for _ in range(args.steps):
-        for first in (True, False):
-            halves.append(_timed(lambda: m.half_step(first)))
-        m.steps += 1
-        if m.reorder_interval and m.steps % m.reorder_interval == 0:
-            halves[-1] += _timed(m.reorder)
-    launches = (m.launches - launches0) / len(halves)
+        steps.append(_timed(m.step))
+    m.timers.disable()
+    launches = (m.launches - launches0) / (2 * args.steps)
     st = m.solver_stats
     iterations = (st["iterations"] - iterations0) / max(st["solves"] - solves0, 1)
-    phases = {k: [] for k in PHASES}
+    for call in phase_calls(m, True).values():      # compiles the unfused kernels
+        call()
+    stages = PhaseTimers(enabled=True)
     for _ in range(args.steps):
         for first in (True, False):
             for name, call in phase_calls(m, first).items():
-                phases[name].append(_timed(call))
-    median = statistics.median(halves)
+                with stages[name]:
+                    call()
+    median = statistics.median(steps) / 2
     n, g = m.particles.n, m.grid
     res = {
         "particles": n, "grid": [g.ny, g.nx], "arch": state["arch"], "fp": state["fp"],
         "p2g_mode": g.p2g_mode, "threads": args.threads or os.cpu_count(),
         "seconds_per_half_step": median,
         "particle_half_steps_per_second": n / median,
-        "phases": {k: statistics.median(v) for k, v in phases.items()},
+        "phases": {k: stages[k].median for k in PHASES},
+        "step_phases": {k: {"count": t["count"], "median": t["median"],
+                            "per_half_step": t["seconds"] / (2 * args.steps)}
+                        for k, t in m.timers.summary().items()},
         "kernel_launches_per_half_step": launches,
         "solver": {"method": m.solver.name, "tolerance": cfg["solver"]["tolerance"],
                    "iterations_per_half_step": iterations,
@@ -156,8 +155,9 @@ def peers(m: Model, repeat: int = 3) -> dict:
     agreement with taichi_ice and time ratios (best of ``repeat``)."""
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import baselines as bl
-    g, p, law, phys = m.grid, m.particles, m.law, m.phys
-    sph.bin_particles(g, p)
+    g, p, law = m.grid, m.particles, m.law
+    stage = m.stage_calls()
+    stage["binning"]()
     _strength(p, law)
     P = {k: getattr(p, k).to_numpy().astype(np.float64) for k in
          ("x", "y", "mass", "density", "concentration", "smoothing_length", "scratch")}
@@ -174,12 +174,12 @@ def peers(m: Model, repeat: int = 3) -> dict:
             times.append(time.perf_counter() - t0)
         return min(times), out
 
-    t_p2g, _ = best(lambda: _p2g(g, p, law, phys))
+    t_p2g, _ = best(stage["p2g"])
     ref_p2g = (g.mass.to_numpy(), g.concentration.to_numpy())
-    t_g2p, _ = best(lambda: transfer.g2p(g, p))
+    t_g2p, _ = best(stage["g2p"])
     ref_g2p = (p.u.to_numpy(), p.v.to_numpy())
     l_saved = p.smoothing_length.to_numpy()
-    t_den, _ = best(lambda: (p.smoothing_length.from_numpy(l_saved), sph.density(g, p, phys)))
+    t_den, _ = best(lambda: (p.smoothing_length.from_numpy(l_saved), stage["density"]()))
     ref_den = p.density.to_numpy()
 
     def rel(a, b):
@@ -226,11 +226,11 @@ def compare_p2g(args) -> dict:
         dst = models[mode].particles
         for name in ("x", "y", "mass", "density", "ice_thickness", "concentration"):
             getattr(dst, name).copy_from(getattr(src, name))
-        sph.bin_particles(models[mode].grid, dst)
+        models[mode].stage_calls()["binning"]()
     times = {mode: [] for mode in modes}
     for _ in range(args.steps):
         for mode, m in models.items():
-            times[mode].append(_timed(lambda: _p2g(m.grid, m.particles, m.law, m.phys)))
+            times[mode].append(_timed(m.stage_calls()["p2g"]))
     ref = models["serial"].grid.mass.to_numpy()
     return {"particles": models["serial"].particles.n, "threads": args.threads or os.cpu_count(),
             "p2g_seconds": {k: statistics.median(v) for k, v in times.items()},
@@ -279,7 +279,6 @@ def compare_methods(args) -> dict:
     met the tolerance; and the velocity's relative L2 distance to a reference (jfnk to
     1e-3 of that tolerance) -- the same solution, reached at what cost."""
     from taichi_ice.core import solvers
-    from taichi_ice.core.model import _begin_half_step
     backend.init(args.arch, args.fp, threads=args.threads)
     if args.box:                     # the stiff case: compact ice under a moving cyclone
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -303,7 +302,7 @@ def compare_methods(args) -> dict:
         chosen[method] = m.solver if m.solver.name == method else solvers.make_solver(m)
     g, dt = m.grid, 0.5 * m.dt
     m.update_forcing()
-    m._launch(_begin_half_step, g, m.particles, m.law, m.phys)
+    m.stage_calls()["p2g"]()
     start = {k: getattr(g, k).to_numpy() for k in ("u", "v", "s11", "s22", "s12")}
 
     def solve(method: str, tolerance: float):

@@ -156,13 +156,12 @@ def run(dx: float, hours: float, solver: list, case=box) -> dict:
 def half_step_history(dx: float, out: Path) -> dict:
     """Residual and error against iteration in one half-step of the box spun up 6 h."""
     from taichi_ice.core.kernels import evp
-    from taichi_ice.core.model import _begin_half_step
     m = Model(box(dx, 6.0, ["solver.method='aevp'", "solver.tolerance=1e-2"]))
     for _ in range(36):
         m.step()
     g, dt = m.grid, 0.5 * m.dt
     m.update_forcing()
-    _begin_half_step(g, m.particles, m.law, m.phys)
+    m.stage_calls()["p2g"]()                    # the half-step's P2G, as the step runs it
     start = {k: getattr(g, k).to_numpy() for k in ("u", "v", "s11", "s22", "s12")}
 
     def reset():
