@@ -175,7 +175,7 @@ def test_vulkan_and_f32_match_cpu_f64(tmp_path):
             assert diff <= tol * scale, (other, name, diff, scale)
     # same precision, other backend: vulkan f32 against cpu f32 differs by a few f32
     # roundings (measured 2e-7 of the thickness maximum, 8e-7 of the speed after 1 h of
-    # the 8 km ridging basin; README "Determinism"), bounded at 2e-5
+    # the 8 km ridging basin; docs/determinism.md), bounded at 2e-5
     a, b = runs["cpu-f32"], runs["vulkan-f32"]
     for name, scale in (("thickness", float(a["thickness"].max())), ("concentration", 1.0),
                         ("u", speed), ("v", speed)):

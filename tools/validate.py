@@ -844,7 +844,7 @@ REPORT_TEXT = {
         "What to read in it: the old default's 2 sweeps against the converged "
         "methods, as the cells get finer; the converged methods' distance to the "
         "reference against their tolerance; the wall-time ratios of jfnk and picard at "
-        "each size (one half-step measured apart, README 'The momentum solve': 2.7x at "
+        "each size (one half-step measured apart, docs/solver.md: 2.7x at "
         "16 km, 4.6x at 4 km in jfnk's favour); aevp, which converged in the 16 km box "
         "but stagnated near 4e-2 of its start at 4 km; and the shear half-area, which "
         "falls where the deformation gathers into lines (linear kinematic features)."),

@@ -113,7 +113,7 @@ def _key(src: str, where: str, dotted: str) -> tuple[str, str, Key]:
     parts = dotted.split(".")
     if len(parts) != 2 or parts[0] not in SCHEMA or parts[1] not in SCHEMA[parts[0]]:
         raise EnsembleError(f"{src}: {where}: unknown case key '{dotted}'; allowed: "
-                            "SECTION.NAME of the case schema (README), e.g. wind.scale")
+                            "SECTION.NAME of the case schema (docs/case-keys.md), e.g. wind.scale")
     section, name = parts
     if section in FIXED_SECTIONS or (section, name) in FIXED_KEYS:
         raise EnsembleError(f"{src}: {where}: '{dotted}' cannot vary between members (the "
@@ -194,7 +194,7 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
     if not isinstance(table, dict):
         raise EnsembleError(f"{src}: no [ensemble] table; allowed: ensemble.members, "
                             "ensemble.seed and [ensemble.perturb] or [[ensemble.member]] "
-                            "(README, Ensembles)")
+                            "(docs/ensembles.md)")
     for k in table:
         if k not in ENSEMBLE_KEYS:
             raise EnsembleError(f"{src}: unknown key 'ensemble.{k}'; allowed in [ensemble]: "

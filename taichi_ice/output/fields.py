@@ -1,7 +1,7 @@
 """The writers of a run directory: the fields, the tracks and the final particles.
 
 Every file follows CF-1.8, its variables and attributes described in
-:mod:`taichi_ice.output.variables` (the README's "Output format" lists the files):
+:mod:`taichi_ice.output.variables` (docs/output.md lists the files):
 ``fields.nc`` on the grid (:class:`FieldSeries`), ``particles.nc`` the final particles
 (:func:`particles_dataset`), ``tracks.nc`` the particles' trajectories, a CF
 discrete-sampling-geometry file (:class:`TrackSeries`).  Each is written through a
@@ -73,7 +73,7 @@ def grid_snapshot(model) -> dict[str, np.ndarray]:
 
 # compression of the time-dependent variables (zlib with byte shuffle, which every NetCDF4
 # reader has): on the Hunke box's fields level 1 writes 1.9x faster than level 4 for files
-# 6 % larger (tools/output_bench.py --levels; README "Output format"); tiles of at most
+# 6 % larger (tools/output_bench.py --levels; docs/output.md); tiles of at most
 # TILE x TILE cells per record, in equal parts (tile())
 COMPLEVEL = 1
 TILE = 512

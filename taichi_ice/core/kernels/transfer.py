@@ -90,7 +90,7 @@ def _scatter(g: ti.template(), p: ti.template(), law: ti.template(), k, inv_area
 
 
 # P2G scatter strategies (``g.p2g_mode``, fixed when the model is built).  Measured in
-# tools/bench.py; see the README's performance section.
+# tools/bench.py; see docs/performance.md.
 #   "atomic"  one thread per particle, atomic adds: the GPU default.  On the CPU Taichi's
 #             float atomics are compare-and-swap loops.
 #   "serial"  one thread, plain adds.
