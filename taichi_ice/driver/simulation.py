@@ -23,6 +23,7 @@ from ..output.fields import (FieldSeries, TrackSeries, grid_snapshot, particles_
                              solver_record, write_particles, write_summary)
 from ..output.result import RunResult, decoded, open_run
 from ..output.variables import field_names, global_attrs
+from .schedules import Callback, Interval, StepInterval
 
 
 class SimulationError(RuntimeError):
@@ -250,40 +251,23 @@ class Simulation:
             from tqdm import tqdm
             bar = tqdm(total=self.n_steps, initial=min(m.steps, self.n_steps), unit="step",
                        leave=False, dynamic_ncols=True, desc=self.cfg["case"]["name"])
-        eps = 1e-6 * m.dt
-        first = m.steps
+        before, after = self._callbacks(schedule, fields, tracks, t0)
         try:
             if self.restart is None:
                 fields.append(0.0, {**grid_snapshot(m), **solver_record(m)})
                 if tracks is not None:
                     tracks.append(0.0)
             while True:
-                if self.series is not None and (
-                        m.time >= schedule["next_series"] - eps or m.steps >= self.n_steps) \
-                        and not (self.series.times and self.series.times[-1] >= m.time - eps):
-                    self.series.sample()
-                    schedule["next_series"] += o["series_interval"]
+                for callback in before:
+                    callback()
                 if m.steps >= self.n_steps:
                     break
                 m.step()
                 self._solver_check()
                 if bar is not None:
                     self._progress(bar)
-                last = m.steps == self.n_steps
-                check = self.cfg["solver"]["check_interval"]
-                if check and (m.steps % check == 0 or last or m.steps - first <= check):
-                    self._guard()               # (every step at first: a too long dt)
-                if self._due(schedule, "next_out", self.interval) or last:
-                    snap = grid_snapshot(m)
-                    self._check_finite(snap)
-                    snap.update(self._solver_window())
-                    fields.append(m.time, snap)
-                if tracks is not None and self._due(schedule, "next_track",
-                                                    o["particle_interval"]):
-                    tracks.append(m.time)
-                if out is not None and self._due(schedule, "next_checkpoint",
-                                                 o["checkpoint_interval"]):
-                    self._checkpoint(schedule, t0)
+                for callback in after:
+                    callback()
             if out is not None and (self.last_checkpoint is None
                                     or self.last_checkpoint != checkpoint.path_for(out, m.steps)):
                 self._checkpoint(schedule, t0)        # the end: a finished run can be extended
@@ -404,16 +388,45 @@ class Simulation:
                  f"{rec['solver_residual']:.3g})")
         return rec
 
-    def _due(self, schedule: dict, key: str, every: float) -> bool:
-        """Whether the time ``schedule[key]`` has come (``every`` > 0); if so, move it
-        past the model's time by whole intervals."""
-        m = self.model
+    def _callbacks(self, schedule: dict, fields, tracks, t0: float) -> tuple[list, list]:
+        """The run's writers and checks on their schedules (:mod:`.schedules`): those
+        before a step -- the point series -- and those after one, in this order: the
+        guard, the fields, the tracks, the restart file.  The schedules in model time
+        keep their next times in ``schedule``, which every restart file stores."""
+        m, o, out = self.model, self.cfg["output"], self.out
         eps = 1e-6 * m.dt
-        if every <= 0 or m.time < schedule[key] - eps:
-            return False
-        while schedule[key] <= m.time + eps:
-            schedule[key] += every
-        return True
+        last = lambda: m.steps == self.n_steps                     # noqa: E731
+        every = {"next_out": self.interval, "next_series": o["series_interval"],
+                 "next_track": o["particle_interval"],
+                 "next_checkpoint": o["checkpoint_interval"]}
+        on = {k: Interval(k, v) for k, v in every.items()}
+        due = {k: (lambda i=i: i.due(schedule, m.time, eps)) for k, i in on.items()}
+        before, after = [], []
+        if self.series is not None:
+            def series_due():               # its times (and the end), once a time
+                s = self.series
+                if s.times and s.times[-1] >= m.time - eps:
+                    return False
+                if m.time >= schedule["next_series"] - eps or m.steps >= self.n_steps:
+                    schedule["next_series"] += o["series_interval"]
+                    return True
+                return False
+            before.append(Callback("series", series_due, self.series.sample))
+        guard = StepInterval(self.cfg["solver"]["check_interval"], m.steps)
+        after.append(Callback("guard", lambda: guard.due(m.steps, last()), self._guard))
+
+        def write_fields():
+            snap = grid_snapshot(m)
+            self._check_finite(snap)
+            snap.update(self._solver_window())
+            fields.append(m.time, snap)
+        after.append(Callback("fields", lambda: due["next_out"]() or last(), write_fields))
+        if tracks is not None:
+            after.append(Callback("tracks", due["next_track"], lambda: tracks.append(m.time)))
+        if out is not None:
+            after.append(Callback("checkpoint", due["next_checkpoint"],
+                                  lambda: self._checkpoint(schedule, t0)))
+        return before, after
 
     def _progress(self, bar) -> None:
         m = self.model
