@@ -16,6 +16,7 @@ initialises nothing), so only its module-level imports are edges; a module that 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "taichi_ice"
@@ -216,3 +217,23 @@ def test_few_top_level_modules():
     top = sorted(p.name for p in PACKAGE.glob("*.py"))
     assert len(top) <= MAX_TOP_LEVEL, (
         f"{len(top)} modules directly in taichi_ice/ (at most {MAX_TOP_LEVEL}): {top}")
+
+
+# a test of the domain's kind: cfg["domain"]["kind"], d["kind"], or kind == "basin" ...
+DOMAIN_KIND = re.compile(r'\["domain"\]\s*\[\s*"kind"\s*\]|\bd\["kind"\]'
+                         r'|\bkind\s*(?:==|!=|in)\s*[("\']*(?:basin|lonlat|arctic)\b')
+KIND_READERS = ("taichi_ice/config.py", "taichi_ice/schema.py")    # they check the key
+
+
+def test_domain_kind_read_only_in_domain():
+    """Only ``domain/`` (its factory) and the key's checks read ``domain.kind``: everything
+    else asks the Domain object (issue 19)."""
+    found = []
+    for path in module_files(PACKAGE).values():
+        rel = path.relative_to(PACKAGE.parent).as_posix()
+        if rel.startswith("taichi_ice/domain/") or rel in KIND_READERS:
+            continue
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if DOMAIN_KIND.search(line):
+                found.append(f"  {rel}:{n}: {line.strip()}")
+    assert not found, "tests of the domain kind outside taichi_ice/domain/:\n" + "\n".join(found)

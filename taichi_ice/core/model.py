@@ -24,6 +24,7 @@ import taichi as ti
 
 from .. import backend
 from ..config import EARTH_RADIUS, ConfigError, grid_shape, origin, start_datetime
+from ..domain.base import make_domain
 from ..forcing import idealized
 from . import solvers
 from .grid import Grid
@@ -152,32 +153,18 @@ class Model:
         nx, ny = grid_shape(cfg)
         dx, dy = cfg["grid"]["dx"], cfg["grid"]["dy"]
         npc = cfg["particles"]["per_cell"]
-        self.geography = None
         self.start = start_datetime(cfg)
         self.ice_enabled = cfg["ice"]["enabled"]
-        kind = cfg["domain"]["kind"]
-        if kind == "lonlat":
-            from ..domain.lonlat import LonLatGeography
-            self.geography = geo = LonLatGeography(cfg)
-            mask = 1 - geo.land
-            h_cell = np.full((nx, ny), cfg["ice"]["thickness"])
-            n_cell = np.full((nx, ny), cfg["ice"]["concentration"])
-        elif kind == "arctic":
-            from ..domain.arctic import Geography
-            self.geography = geo = Geography(cfg)
-            mask = 1 - geo.land
-            h_cell, n_cell = geo.thickness, geo.concentration
-        else:
-            shape = (nx, ny)
-            h_cell = np.full(shape, cfg["ice"]["thickness"])
-            n_cell = np.full(shape, cfg["ice"]["concentration"])
-            if cfg["ice"]["pattern"] != "uniform":       # the grid's share of the shape
-                n_cell = n_cell * idealized.cell_fraction(cfg, nx, ny, dx, dy)
+        self.domain = dom = make_domain(cfg)        # basin, lonlat or the Arctic
+        self.geography = geo = dom.geography        # None for a basin
+        mask, h_cell, n_cell = dom.initial_ice(mask, (nx, ny))
+        pattern = dom.idealised and cfg["ice"]["pattern"] != "uniform"
+        if pattern:                                 # the grid's share of the shape
+            n_cell = n_cell * idealized.cell_fraction(cfg, nx, ny, dx, dy)
         g = self.grid = Grid(nx, ny, dx, dy)
-        if kind == "lonlat":
-            g.set_metric(geo, EARTH_RADIUS)
+        dom.set_metric(g, EARTH_RADIUS)
         # coordinates of the input files (wind, current, ice): degrees on a lonlat grid
-        self.coords = "lonlat" if kind == "lonlat" else "xy"
+        self.coords = dom.coords
         g.has_land = mask is not None and not np.all(np.asarray(mask) != 0)
         if mask is not None:
             g.set_mask(mask)
@@ -202,7 +189,7 @@ class Model:
         self.tide = None
         if cfg["tide"]["enabled"]:
             from ..ocean import tide
-            self.tide = tide.build(cfg, self.geography if kind == "lonlat" else None)
+            self.tide = tide.build(cfg, dom.tide_geography)
         self.wind = self.wind_file = self.current_file = self.wind_perturbation = None
         self.wind_scale, self.hunke_wind = 1.0, False
         if self.ice_enabled:                  # wind and current act on the ice only
@@ -240,7 +227,7 @@ class Model:
 
         # particles: n x n per water cell with ice, carrying their cell's h_i and N (or,
         # for an analytic shape, its value at the particle)
-        if cfg["ice"]["pattern"] != "uniform" and kind == "basin":
+        if pattern:
             x, y = lattice(nx, ny, dx, dy, npc, 1 - self.land_mask)
             frac = idealized.pattern_value(cfg, x, y)
             keep = frac > 0
@@ -305,10 +292,10 @@ class Model:
             if key == "wind" and path.lower().endswith((".csv", ".txt")):
                 obj = read_wind_csv(path, "wind.file", self.start, duration)
             else:
-                if cfg["domain"]["kind"] == "arctic":
+                if not self.domain.gridded_forcing:
                     raise ConfigError(f"{path} ({key}.file): gridded forcing is not available "
-                                      "for domain.kind = 'arctic'; allowed: a basin or lonlat "
-                                      "domain (or a CSV wind series)")
+                                      f"for domain.kind = {self.domain.kind!r}; allowed: a "
+                                      "basin or lonlat domain (or a CSV wind series)")
                 obj = read_vector_netcdf(path, f"{key}.file", key, self.start, duration,
                                          self.coords)
                 (ux, uy), (vx, vy) = self.face_positions()

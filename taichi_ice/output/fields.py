@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from ..domain.base import domain_of
 from .records import Layout, RecordStream, Writer
 from .registry import (IDENT_ATTRS, PARTICLE_VARS, SINGLE, SOLVER_DTYPES, SOLVER_VARS,
                        TRACK_VARS)
@@ -99,7 +100,7 @@ class FieldLayout(Layout):
         self.scalars = solver_names(model)
         self.time_attrs = time_attrs(model)
         self.static = static_fields(model)
-        self.geographic = model.cfg["domain"]["kind"] == "arctic"
+        self.geographic = domain_of(model).lonlat_2d       # 2-D lon, lat: coordinates
         self.shape = tuple(len(self.axes[d]) for d in self.dims)
 
     def check(self, nc, path: Path) -> None:
@@ -282,7 +283,7 @@ class TrackLayout(Layout):
 
     def __init__(self, model, idents: np.ndarray, mass: np.ndarray):
         self.model = model
-        self.kind = model.cfg["domain"]["kind"]
+        self.grid_mapping = domain_of(model).grid_mapping
         self.idents, self.mass = idents, mass
         self.n = len(idents)
         self.time_attrs = time_attrs(model)
@@ -333,8 +334,8 @@ class TrackLayout(Layout):
             if name not in self.coordinates().split():
                 a["coordinates"] = self.coordinates()
             var.setncatts(a)
-        if self.kind == "arctic":
-            crs = nc.createVariable("crs", "i4", ())
+        if self.grid_mapping:
+            crs = nc.createVariable(self.grid_mapping, "i4", ())
             crs.setncatts(crs_attrs())
 
     def put(self, nc, k: int, rec: dict) -> None:
@@ -411,8 +412,8 @@ class TrackSeries(_Series):
         data = {k: (dims, stack(k), {**lay.attrs_of(k), "coordinates": lay.coordinates()})
                 for k in lay.names if k not in pos}
         data["mass"] = (("trajectory",), lay.mass, lay.attrs_of("mass"))
-        if lay.kind == "arctic":
-            data["crs"] = ((), np.int32(0), crs_attrs())
+        if lay.grid_mapping:
+            data[lay.grid_mapping] = ((), np.int32(0), crs_attrs())
         return xr.Dataset(data, coords=coords, attrs=self.attrs)
 
 
@@ -443,8 +444,9 @@ def particles_dataset(model, attrs: dict) -> xr.Dataset:
     coords.update({k: (("particle",), data[k], a) for k, a in pos.items()})
     out = {k: (("particle",), data[k], var_attrs(model, e))
            for k, e in PARTICLE_VARS.items() if k not in pos}
-    if model.cfg["domain"]["kind"] == "arctic":
-        out["crs"] = ((), np.int32(0), crs_attrs())
+    grid_mapping = domain_of(model).grid_mapping
+    if grid_mapping:
+        out[grid_mapping] = ((), np.int32(0), crs_attrs())
     return without_coordinates(xr.Dataset(out, coords=coords, attrs=dict(attrs)))
 
 

@@ -17,6 +17,7 @@ import xarray as xr
 
 from ..config import ConfigError, parse_points  # noqa: F401  (parse_points: its home is config)
 from ..core.kernels.funcs import x_scale
+from ..domain.base import domain_of
 
 
 @ti.kernel
@@ -62,10 +63,7 @@ class PointSeries:
         g = model.grid
         self.points = []
         for name, a, b in points:
-            if model.cfg["domain"]["kind"] == "lonlat":
-                x, y = model.geography.to_plane(a, b)
-            else:
-                x, y = a - g.x_origin, b - g.y_origin
+            x, y = domain_of(model).to_plane(a, b, g)
             x, y = float(x), float(y)
             if not (0.0 <= x <= g.length_x and 0.0 <= y <= g.length_y):
                 raise ConfigError(f"key 'output.series': point {name} at ({a:g}, {b:g}) is "
@@ -136,28 +134,23 @@ class PointSeries:
         ``lat`` on a lonlat grid, ``x``, ``y`` -- plus ``lon``, ``lat`` and the ``crs``
         grid mapping on the Arctic one -- as coordinates of every variable)."""
         from .fields import without_coordinates
-        from .variables import crs_attrs, lonlat_of, position_attrs, time_attrs, var_attrs
+        from .variables import crs_attrs, position_attrs, time_attrs, var_attrs
         out = {}
-        kind = self.model.cfg["domain"]["kind"]
+        dom = domain_of(self.model)
+        grid_mapping = dom.grid_mapping
         pos_attrs = position_attrs(self.model, "station")
         for name, a, b, _, _ in self.points:
             rec = self.data[name]
             data = {k: (("time",), np.asarray(rec[k], float), var_attrs(self.model, entry))
                     for k, entry in SERIES_VARS.items()}
-            if kind == "lonlat":
-                place = {"lon": a, "lat": b}
-            else:
-                place = {"x": a, "y": b}
-                ll = lonlat_of(self.model, a, b)
-                if ll is not None:
-                    place.update(lon=float(ll[0]), lat=float(ll[1]))
+            place = dom.place(a, b)
             coords = {"time": ("time", np.asarray(self.times, float), time_attrs(self.model)),
                       "station_name": ((), name, {"long_name": "station name",
                                                   "cf_role": "timeseries_id"})}
             coords.update({k: ((), float(v), pos_attrs[k]) for k, v in place.items()})
-            if kind == "arctic":        # located by lon, lat; x, y are station variables
+            if grid_mapping:        # located by lon, lat; x, y are station variables
                 data.update({k: coords.pop(k) for k in ("x", "y")})
-                data["crs"] = ((), np.int32(0), crs_attrs())
+                data[grid_mapping] = ((), np.int32(0), crs_attrs())
             period = dominant_period(self.times, rec["u_ice"], rec["v_ice"])
             ds = xr.Dataset(data, coords=coords,
                             attrs={**attrs, "featureType": "timeSeries",

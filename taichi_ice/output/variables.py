@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import EARTH_RADIUS
+from ..domain.base import domain_of
 from .registry import EASTWARD, FIELD_VARS, ICE_FIELDS, OCEAN_VARS, REFERENCES, SOLVER_VARS
 
 
@@ -93,7 +94,7 @@ def solver_names(model) -> tuple:
 
 def dims_of(model) -> tuple:
     """(y-dim, x-dim) names: (lat, lon) on a longitude-latitude grid, else (y, x)."""
-    return ("lat", "lon") if model.cfg["domain"]["kind"] == "lonlat" else ("y", "x")
+    return domain_of(model).dims
 
 
 def time_attrs(model) -> dict:
@@ -117,11 +118,11 @@ def var_attrs(model, entry: tuple) -> dict:
     """A variable's attributes on this model's grid: eastward/northward standard names on a
     lonlat grid, the EPSG:3413 grid mapping on the Arctic one."""
     a = _attrs(entry)
-    kind = model.cfg["domain"]["kind"]
-    if kind == "lonlat" and a.get("standard_name") in EASTWARD:
+    dom = domain_of(model)
+    if dom.eastward and a.get("standard_name") in EASTWARD:
         a["standard_name"] = EASTWARD[a["standard_name"]]
-    if kind == "arctic":
-        a["grid_mapping"] = "crs"
+    if dom.grid_mapping:
+        a["grid_mapping"] = dom.grid_mapping
     return a
 
 
@@ -151,13 +152,7 @@ def crs_attrs() -> dict:
 def lonlat_of(model, x, y):
     """(lon, lat) in degrees of projected positions (the fields' x, y), or None for a
     basin, which has no geography."""
-    kind = model.cfg["domain"]["kind"]
-    if kind == "lonlat":
-        return model.geography.to_lonlat(x, y)
-    if kind == "arctic":
-        from ..domain.arctic import lonlat
-        return lonlat(x, y)
-    return None
+    return domain_of(model).lonlat_of(x, y)
 
 
 def position_attrs(model, what: str) -> dict:
@@ -166,21 +161,11 @@ def position_attrs(model, what: str) -> dict:
     projection coordinates for the Arctic; on a lonlat grid the kernels' plane (longitude
     scaled to metres along the middle latitude); metres from the south-west corner of a
     basin (an idealised plane: no projection)."""
-    kind = model.cfg["domain"]["kind"]
+    dom = domain_of(model)
     out = {"x": {"units": "m", "long_name": f"{what} x"},
            "y": {"units": "m", "long_name": f"{what} y"}}
-    if kind == "arctic":
-        for k in "xy":
-            out[k]["standard_name"] = f"projection_{k}_coordinate"
-            out[k]["long_name"] += " (EPSG:3413)"
-    elif kind == "lonlat":
-        out["x"]["long_name"] += (": longitude scaled to metres along the domain's middle "
-                                  "latitude")
-        out["y"]["long_name"] += ": metres north of the domain's south edge"
-    else:
-        for k in "xy":
-            out[k]["long_name"] += " from the basin's south-west corner"
-    if kind in ("arctic", "lonlat"):
+    dom.position_note(out)
+    if dom.geographic:
         out["lon"] = {"units": "degrees_east", "standard_name": "longitude",
                       "long_name": f"{what} longitude"}
         out["lat"] = {"units": "degrees_north", "standard_name": "latitude",
@@ -198,15 +183,15 @@ def static_fields(model) -> dict:
     their corners ``lon_bnds``, ``lat_bnds`` (y, x, vertices), and the ``crs`` grid
     mapping.  A basin has none of these: its cells are equal dx dy rectangles, wholly land
     or water as the case sets them (``land_mask``).  Each entry is (dims, values, attrs)."""
-    dims = dims_of(model)
-    kind = model.cfg["domain"]["kind"]
+    dom = domain_of(model)
+    dims, kind = dom.dims, dom.kind
     out = {"land_mask": (dims, model.land_mask.T.astype(np.int8),
                          {"units": "1", "long_name": "land mask: 1 on land, 0 water",
                           "standard_name": "land_binary_mask",
                           "flag_values": np.array([0, 1], np.int8),
                           "flag_meanings": "water land"})}
-    geo = model.geography
-    if kind in ("arctic", "lonlat"):
+    geo = dom.geography
+    if dom.geographic:
         out["land_fraction"] = (dims, geo.land_fraction.T, {
             "units": "1", "long_name": "fraction of the cell that is land in the 1 km GLOBE "
                                        "land/ocean mask (global-land-mask)",
@@ -216,31 +201,18 @@ def static_fields(model) -> dict:
                         {"units": "m", "long_name": "still-water depth of the tide model "
                                                     "(0 on land)",
                          "standard_name": "sea_floor_depth_below_mean_sea_level"})
-    if kind in ("arctic", "lonlat"):
+    if dom.geographic:
         for a in out.values():
             a[2]["cell_measures"] = "area: cell_area"
         out["cell_area"] = (dims, geo.cell_area.T, {
             "units": "m2", "standard_name": "cell_area",
             "long_name": CELL_AREA_LONG_NAME[kind]})
-    if kind == "lonlat":
-        out["lon_bnds"] = (("lon", "bnds"), geo.lon_bnds, {})
-        out["lat_bnds"] = (("lat", "bnds"), geo.lat_bnds, {})
-    if kind == "arctic":
-        bounds = geo.bounds()
-        out["x_bnds"] = (("x", "bnds"), bounds["x_bnds"], {})
-        out["y_bnds"] = (("y", "bnds"), bounds["y_bnds"], {})
-        out["lon"] = (("y", "x"), geo.lon.T, {"units": "degrees_east", "long_name": "longitude",
-                                              "standard_name": "longitude",
-                                              "bounds": "lon_bnds"})
-        out["lat"] = (("y", "x"), geo.lat.T, {"units": "degrees_north", "long_name": "latitude",
-                                              "standard_name": "latitude",
-                                              "bounds": "lat_bnds"})
-        for name in ("lon_bnds", "lat_bnds"):          # corners counter-clockwise
-            out[name] = (("y", "x", "vertices"), bounds[name].transpose(1, 0, 2), {})
-        out["crs"] = ((), np.int32(0), crs_attrs())
+    out.update(dom.bounds_fields())
+    if dom.grid_mapping:
+        out[dom.grid_mapping] = ((), np.int32(0), crs_attrs())
         for name in ("land_mask", "land_fraction", "depth", "cell_area"):
             if name in out:
-                out[name][2]["grid_mapping"] = "crs"
+                out[name][2]["grid_mapping"] = dom.grid_mapping
     return out
 
 
@@ -263,8 +235,9 @@ def field_attrs(model, name: str, static: dict) -> dict:
     ``lat lon`` as its coordinates on the Arctic grid, and ``cell_measures`` where the
     static fields have a ``cell_area``."""
     a = var_attrs(model, FIELD_VARS[name])
-    if model.cfg["domain"]["kind"] == "arctic":
-        a["coordinates"] = "lat lon"
+    coordinates = domain_of(model).field_coordinates
+    if coordinates:
+        a["coordinates"] = coordinates
     if "cell_area" in static:
         a["cell_measures"] = "area: cell_area"
     return a
@@ -273,10 +246,7 @@ def field_attrs(model, name: str, static: dict) -> dict:
 def axes(model) -> dict:
     """Cell-centre coordinates: projected metres (EPSG:3413 for the Arctic), from the
     domain's south-west corner for a basin; degrees for a lonlat grid."""
-    g = model.grid
-    if model.cfg["domain"]["kind"] == "lonlat":
-        return {"lon": model.geography.lon, "lat": model.geography.lat}
-    return {"x": g.x_centres() + g.x_origin, "y": g.y_centres() + g.y_origin}
+    return domain_of(model).axes(model.grid)
 
 
 AXIS_ATTRS = {
@@ -296,12 +266,7 @@ def axis_attrs(model, name: str) -> dict:
     idealised plane, not projection coordinates; on the lonlat and Arctic grids an axis
     names its cell bounds (``<name>_bnds``, :func:`static_fields`)."""
     a = dict(AXIS_ATTRS[name])
-    kind = model.cfg["domain"]["kind"]
-    if kind == "basin":
-        del a["standard_name"]
-        a["long_name"] += " from the basin's south-west corner"
-    else:
-        a["bounds"] = f"{name}_bnds"
+    domain_of(model).axis_attrs(name, a)
     return a
 
 

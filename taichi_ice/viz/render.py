@@ -22,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..core.analytic import ridge_profile  # noqa: E402
+from ..domain.base import domain_class  # noqa: E402
 from .maps import land_overlay, map_axes, save_map, seconds  # noqa: E402
 
 
@@ -185,10 +186,11 @@ def render_run(ds, cfg: dict, out: Path, particles: dict | None = None) -> list[
         old.unlink()
     paths = []
     name = cfg["case"]["name"]
+    dom = domain_class(cfg)                          # which maps the domain draws
 
     def have(*names):                                # output.fields may leave some out
         return all(k in ds for k in names)
-    if have("thickness", "u", "v", "concentration") and cfg["domain"]["kind"] != "lonlat":
+    if have("thickness", "u", "v", "concentration") and dom.plane_maps:
         for k in range(ds.sizes["time"]):
             p = out / f"thickness_{k:04d}.png"
             thickness_map(ds, k, p, title=name)
@@ -198,7 +200,7 @@ def render_run(ds, cfg: dict, out: Path, particles: dict | None = None) -> list[
     if have("ssh", "u_ocean", "v_ocean"):
         from .tide_figures import tide_pictures
         paths += tide_pictures(ds, cfg, out)
-    if have("thickness", "concentration") and cfg["domain"]["kind"] == "lonlat":
+    if have("thickness", "concentration") and dom.lonlat_maps:
         from .tide_figures import lonlat_ice_pictures
         paths += lonlat_ice_pictures(ds, cfg, out)
     if "thickness" in ds and is_ridging_case(cfg):

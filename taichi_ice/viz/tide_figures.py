@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..domain.base import domain_class  # noqa: E402
 from ..ocean.tide import channel_amplitude, fit_amplitude  # noqa: E402
 from .maps import land_overlay, map_axes, save_map, seconds  # noqa: E402
 
@@ -22,7 +23,8 @@ from .maps import land_overlay, map_axes, save_map, seconds  # noqa: E402
 def is_channel(cfg: dict) -> bool:
     t = cfg["tide"]
     edges = [e.strip() for e in t["open_boundary"].split(",") if e.strip()]
-    return (cfg["domain"]["kind"] == "basin" and not t["file"] and edges in (["west"], ["east"]))
+    return (domain_class(cfg).idealised and not t["file"]
+            and edges in (["west"], ["east"]))
 
 
 def channel_fit(ds, cfg: dict) -> dict | None:
