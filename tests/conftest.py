@@ -29,7 +29,7 @@ os.environ.setdefault("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(backend.CACHE_BY
 # issue 16.  The default (jfnk, converged to 1e-3) costs seconds a half-step on the Arctic
 # at 25 km, and each new model compiles its Krylov kernels: with it everywhere the suite
 # took 12:41 here (warm kernel cache) against CI's 10 minutes.  Its convergence is what
-# tests/test_solvers.py and tools/validate.py measure; the restart tests, the shipped
+# tests/core/test_solvers.py and tools/validate.py measure; the restart tests, the shipped
 # Bohai case and the CLI's own run keep it.
 FIXED_SOLVE_TABLE = {"method": "picard", "tolerance": 0.0, "iterations": 2}
 FIXED_SOLVE = [f"solver.{k}={v!r}" for k, v in FIXED_SOLVE_TABLE.items()]   # overrides

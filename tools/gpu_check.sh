@@ -70,8 +70,8 @@ step() {
   # line per test as it ends, so a cut run still says which passed
   step 150 "kernel tests on $ARCH" \
     python3 -m pytest -v --tb=short -rfEs -o addopts="" -p no:cacheprovider --arch $ARCH \
-    tests/test_kernels.py tests/test_splat.py tests/test_advection.py tests/test_tide.py \
-    tests/test_model.py
+    tests/core/test_kernels.py tests/viz/test_splat.py tests/core/test_advection.py tests/ocean/test_tide.py \
+    tests/core/test_model.py
   step 60 "benchmark, $ARCH f64 at 1e7" \
     python3 tools/bench.py --arch $ARCH --fp f64 --particles 1e7 --json
   step 60 "P2G strategies at 1e7 (f32)" \

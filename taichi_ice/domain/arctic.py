@@ -43,7 +43,7 @@ def lonlat(X, Y):
 
 # EPSG:3413 written out for numpy, for the land sampling below (points ~1 km apart over
 # the shipped square are 4e7, 1.6e8 at 2.5 km): pyproj's inverse costs 410 ns a point
-# here, this one 100 ns (tests/test_arctic_geo.py checks it against pyproj's).  Snyder (1987), Map Projections -- A Working Manual, polar
+# here, this one 100 ns (tests/domain/test_arctic_geo.py checks it against pyproj's).  Snyder (1987), Map Projections -- A Working Manual, polar
 # stereographic on the ellipsoid with a standard parallel: rho = a m_c t / t_c (21-34),
 # t = tan(pi/4 - phi/2) / ((1 - e sin phi) / (1 + e sin phi))^(e/2) (15-9),
 # m = cos phi / sqrt(1 - e^2 sin^2 phi) (14-15); inversely the conformal latitude
@@ -99,7 +99,7 @@ def areal_scale(lat):
     direction).  k = rho / (a m) = m_c t / (t_c m), written with
     t / cos phi = 1 / ((1 + sin phi) ((1 - e sin phi) / (1 + e sin phi))^(e/2)), finite at
     the pole; ``pyproj.Proj.get_factors(...).areal_scale`` gives the same
-    (tests/test_arctic_geo.py).  1 at 70 N, 0.941 at the pole, 1.080 at 60 N."""
+    (tests/domain/test_arctic_geo.py).  1 at 70 N, 0.941 at the pole, 1.080 at 60 N."""
     s = np.sin(np.radians(np.asarray(lat, float)))
     t_over_m = np.sqrt(1.0 - _E2 * s * s) / (
         (1.0 + s) * ((1.0 - _E * s) / (1.0 + _E * s)) ** (0.5 * _E))
@@ -120,7 +120,7 @@ def cell_area(x_min, y_min, nx, ny, dx, dy) -> np.ndarray:
     Gauss-Legendre quadrature, 1 / k^2 -- a function of the distance from the pole alone
     -- interpolated linearly in a table 50 m apart (7e-12 off).  The quadrature's error,
     against 6 x 6 points, is below 1e-12 of the area at 25 km (the midpoint rule, dx dy /
-    k^2 at the centre, is 1.3e-6 off there); tests/test_arctic_geo.py sums it against
+    k^2 at the centre, is 1.3e-6 off there); tests/domain/test_arctic_geo.py sums it against
     pyproj.Geod's area of the region."""
     corner = max(abs(x_min), abs(x_min + nx * dx)), max(abs(y_min), abs(y_min + ny * dy))
     rho = np.linspace(0.0, math.hypot(*corner) + 100.0, int(math.hypot(*corner) / 50.0) + 3)

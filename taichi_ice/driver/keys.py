@@ -1,6 +1,6 @@
 """The case-key reference, made from the schema: ``taichi-ice keys`` prints it, and
 ``docs/case-keys.md`` is its Markdown (``taichi-ice keys --markdown``), so the reference
-cannot drift from what the loader accepts (tests/test_docs.py compares the file)."""
+cannot drift from what the loader accepts (tests/driver/test_docs.py compares the file)."""
 from __future__ import annotations
 
 import textwrap

@@ -5,7 +5,7 @@ A checkpoint holds every Taichi field of the grid, the particles (in memory orde
 series sampled so far and the simulation's output schedule, with the resolved
 configuration and the versions as attributes.  Restoring it into a model built from the
 same configuration gives the same state bit for bit, so a restarted run continues exactly
-as the uninterrupted one (``tests/test_restart.py``).
+as the uninterrupted one (``tests/output/test_restart.py``).
 
 Files are ``checkpoints/restart_<step>.nc`` (NetCDF4, one group per object), written to a
 temporary name and renamed, so a file with the final name is complete; the newest two are

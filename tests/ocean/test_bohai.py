@@ -249,7 +249,7 @@ def test_bathymetry_reader(tmp_path):
     assert edge[0, 0] == lin[0, 0]
     with pytest.raises(ConfigError, match="its cells"):
         interpolate_depth(lon, lat, lin, np.array([lon[0] - 1.1 * half]), lat[:1], "t")
-    # feet are a length (converted, tests/test_forcing.py); a pressure is not
+    # feet are a length (converted, tests/forcing/test_forcing.py); a pressure is not
     ds = xr.Dataset({"depth": (("lat", "lon"), np.ones((3, 4)), {"units": "Pa"})},
                     coords={"lat": [1.0, 2.0, 3.0], "lon": [1.0, 2.0, 3.0, 4.0]})
     ds.to_netcdf(tmp_path / "pa.nc")

@@ -11,7 +11,7 @@ from taichi_ice import backend
 WATER = np.rint(np.array([0.85, 0.85, 0.85]) * 255)
 LAND = np.rint(np.array([0.55, 0.45, 0.33]) * 255)
 RHO_I = 900.0
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def colour(value, vmin=0.0, vmax=1.0):

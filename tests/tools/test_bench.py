@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 KEYS = {"particles", "grid", "arch", "fp", "seconds_per_half_step",
         "particle_half_steps_per_second", "phases", "kernel_launches_per_half_step",
         "bytes_per_particle", "peak_rss_bytes"}

@@ -24,7 +24,7 @@ import xarray as xr
 
 from conftest import FIXED_SOLVE
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CASE = ROOT / "cases" / "ridging.toml"
 T = 1800.0
 SETTINGS = ["domain.length_x=8000", "domain.length_y=8000", "particles.per_cell=4",

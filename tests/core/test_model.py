@@ -58,7 +58,7 @@ def test_mass_conserved_and_particles_stay_off_the_walls(cpu_arch):
     holds the particles' mass, and no particle reaches a wall or piles onto another.
     On cpu only (it was also an hour on software Vulkan, 50 s of CI): the same kernels on
     vulkan in f64 give the cpu's fields to 1e-9 of their maxima with walls, ridging and
-    the pressure (tests/test_cli.py::test_vulkan_and_f32_match_cpu_f64)."""
+    the pressure (tests/driver/test_cli.py::test_vulkan_and_f32_match_cpu_f64)."""
     cfg = drift_case(concentration=1.0, coriolis=0.0)
     m = Model(cfg)
     mass0 = m.particles.mass.to_numpy().copy()

@@ -153,7 +153,7 @@ def _config(dx):
     from pathlib import Path
 
     from taichi_ice.config import load_case
-    return load_case(Path(__file__).resolve().parents[1] / "cases" / "arctic.toml",
+    return load_case(Path(__file__).resolve().parents[2] / "cases" / "arctic.toml",
                      [f"grid.dx={dx}"])
 
 

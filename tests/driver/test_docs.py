@@ -6,7 +6,7 @@ from taichi_ice.config import SCHEMA, load_case
 from taichi_ice.driver.cli import main
 from taichi_ice.driver.keys import markdown
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "case-keys.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "case-keys.md"
 
 
 def test_case_keys_doc_is_the_schema():

@@ -12,7 +12,7 @@ from taichi_ice.domain import arctic
 from taichi_ice.config import load_case
 from taichi_ice.driver.simulation import Simulation
 
-CASE = Path(__file__).resolve().parents[1] / "cases" / "arctic.toml"
+CASE = Path(__file__).resolve().parents[2] / "cases" / "arctic.toml"
 
 # (name, lon, lat, land?) -- points well inside land or sea at 25 km, and cells the
 # centre-point mask before issue 18 got wrong: central Spitsbergen (88 % land, its centre

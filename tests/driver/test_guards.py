@@ -105,7 +105,7 @@ def test_case_and_forcing_files_are_data():
     xarray and the csv module)."""
     import re
     from pathlib import Path
-    root = Path(__file__).resolve().parents[1] / "taichi_ice"
+    root = Path(__file__).resolve().parents[2] / "taichi_ice"
     pattern = re.compile(r"\b(eval|exec)\s*\(|\bpickle\b|allow_pickle\s*=\s*True|yaml\.load\b|"
                          r"\bmarshal\b|__import__\s*\(")
     hits = [f"{path.name}:{n}" for path in root.rglob("*.py")

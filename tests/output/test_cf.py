@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -341,7 +342,7 @@ def test_track_series_writes_a_file_per_record_and_continues_from_keep_until(tmp
 
 CHILD = """
 import sys
-sys.path.insert(0, {tests!r})
+sys.path[:0] = [{tests!r}, {helpers!r}]
 from test_cf import fake_model, snap
 from taichi_ice.output.fields import FieldSeries, TrackSeries
 m = fake_model(nx=200, ny=150, n=10000)
@@ -359,7 +360,8 @@ def test_sigkill_at_any_moment_leaves_whole_files(tmp_path):
     file opens, the records are consecutive, and a resumed writer combines them."""
     from taichi_ice.output.fields import FieldSeries, TrackSeries
     from taichi_ice.output.result import open_run
-    code = CHILD.format(tests=str(ROOT / "tests"), out=str(tmp_path))
+    code = CHILD.format(tests=str(Path(__file__).resolve().parent), helpers=str(ROOT / "tests"),
+                        out=str(tmp_path))
     env = dict(os.environ,
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     rng = np.random.default_rng(1)
