@@ -396,11 +396,11 @@ class Simulation:
         m, o, out = self.model, self.cfg["output"], self.out
         eps = 1e-6 * m.dt
         last = lambda: m.steps == self.n_steps                     # noqa: E731
-        every = {"next_out": self.interval, "next_series": o["series_interval"],
-                 "next_track": o["particle_interval"],
-                 "next_checkpoint": o["checkpoint_interval"]}
-        on = {k: Interval(k, v) for k, v in every.items()}
-        due = {k: (lambda i=i: i.due(schedule, m.time, eps)) for k, i in on.items()}
+
+        def due(key: str, every: float):
+            on = Interval(key, every)
+            return lambda: on.due(schedule, m.time, eps)
+
         before, after = [], []
         if self.series is not None:
             def series_due():               # its times (and the end), once a time
@@ -420,11 +420,13 @@ class Simulation:
             self._check_finite(snap)
             snap.update(self._solver_window())
             fields.append(m.time, snap)
-        after.append(Callback("fields", lambda: due["next_out"]() or last(), write_fields))
+        out_due = due("next_out", self.interval)
+        after.append(Callback("fields", lambda: out_due() or last(), write_fields))
         if tracks is not None:
-            after.append(Callback("tracks", due["next_track"], lambda: tracks.append(m.time)))
+            after.append(Callback("tracks", due("next_track", o["particle_interval"]),
+                                  lambda: tracks.append(m.time)))
         if out is not None:
-            after.append(Callback("checkpoint", due["next_checkpoint"],
+            after.append(Callback("checkpoint", due("next_checkpoint", o["checkpoint_interval"]),
                                   lambda: self._checkpoint(schedule, t0)))
         return before, after
 
