@@ -60,7 +60,7 @@ def free_drift(cfg: dict) -> tuple[float, float]:
     """Steady free-drift velocity (u, v) of ice with no internal stress under uniform wind
     and current, with Coriolis: ``M f k x V = tau_a(V) + tau_w(V)`` (Eq. 1 with F = 0),
     solved by Newton's method on the two components."""
-    from .model import current_vector, wind_vector
+    from ..forcing.sources import current_vector, wind_vector
     ph = cfg["physics"]
     mass = ph["rho_ice"] * cfg["ice"]["thickness"] * cfg["ice"]["concentration"]
     wa = np.array(wind_vector(cfg["wind"]["speed"], cfg["wind"]["direction"]))

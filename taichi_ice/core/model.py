@@ -25,7 +25,7 @@ import taichi as ti
 from .. import backend
 from ..config import EARTH_RADIUS, ConfigError, grid_shape, origin, start_datetime
 from ..domain.base import make_domain
-from ..forcing import idealized
+from ..forcing import idealized, sources
 from . import solvers
 from .grid import Grid
 from .kernels import advection, momentum, rheology, sph, transfer
@@ -63,18 +63,6 @@ class Physics:
         self.advection = bool(ph["advection"])
         self.l_min = pa["smoothing_min"]
         self.l_max = pa["smoothing_max"]
-
-
-def wind_vector(speed: float, direction: float) -> tuple[float, float]:
-    """Meteorological direction (where it blows from, degrees) -> (u, v) toward."""
-    rad = math.radians(direction)
-    return -speed * math.sin(rad), -speed * math.cos(rad)
-
-
-def current_vector(speed: float, direction: float) -> tuple[float, float]:
-    """Oceanographic direction (where it flows to, degrees) -> (u, v)."""
-    rad = math.radians(direction)
-    return speed * math.sin(rad), speed * math.cos(rad)
 
 
 # Half-step kernels.  A launch costs ~35 us from Python here, so P2G and the particle
@@ -118,24 +106,6 @@ def _worst_particle(g: ti.template(), p: ti.template(), dt: float, out: ti.templ
     for k in range(p.n):
         if ti.cast(ti.min(_cells_moved(g, p, k, dt), 1e6) * 1000.0, ti.i32) == out[0]:
             out[1] = k
-
-
-@ti.kernel
-def _scale_add_wind(g: ti.template(), s: float, du: float, dv: float):
-    """wind = s wind + (du, dv): wind.scale and wind.perturbation on a varying wind."""
-    for i, j in g.wind_u:
-        g.wind_u[i, j] = s * g.wind_u[i, j] + du
-    for i, j in g.wind_v:
-        g.wind_v[i, j] = s * g.wind_v[i, j] + dv
-
-
-@ti.kernel
-def _uniform_wind(g: ti.template(), wu: float, wv: float):
-    # a field's own fill() re-materialises a kernel per call (~40 ms here)
-    for i, j in g.wind_u:
-        g.wind_u[i, j] = wu
-    for i, j in g.wind_v:
-        g.wind_v[i, j] = wv
 
 
 class Model:
@@ -190,10 +160,10 @@ class Model:
         if cfg["tide"]["enabled"]:
             from ..ocean import tide
             self.tide = tide.build(cfg, dom.tide_geography)
-        self.wind = self.wind_file = self.current_file = self.wind_perturbation = None
-        self.wind_scale, self.hunke_wind = 1.0, False
-        if self.ice_enabled:                  # wind and current act on the ice only
-            self._forcing_files(cfg)
+        self.wind = self.current = sources.NoForcing()   # wind and current act on the
+        if self.ice_enabled:                              # ice only
+            self._forcing_sources(cfg)
+        self.tide_forcing = sources.Tide(self.tide) if self.tide else sources.NoForcing()
         self.particles = None
         self.deterministic = True              # the tide model and the grid: no atomics
         ph = cfg["physics"]
@@ -266,45 +236,14 @@ class Model:
         _begin_half_step(g, p, self.law, self.phys)   # the grid at t = 0 (same kernel as
         rheology.viscosities(g, self.law, self.phys)  # every half-step: compiled once)
 
-    def _forcing_files(self, cfg: dict) -> None:
-        """Uniform forcing from the case keys, then the forcing objects of the run."""
-        from ..forcing.gridded import read_vector_netcdf
-        from ..forcing.series import read_wind_csv
-        self.wind_scale = cfg["wind"]["scale"]
-        self.wind_base = wind_vector(cfg["wind"]["speed"] * self.wind_scale,
-                                     cfg["wind"]["direction"])
-        self.set_uniform_forcing(*self.wind_base,
-                                 *current_vector(cfg["current"]["speed"],
-                                                 cfg["current"]["direction"]))
-        if cfg["wind"]["kind"] == "arctic":
-            from ..domain.arctic import wind_from_config
-            self.wind = wind_from_config(cfg)
-        self.hunke_wind = cfg["wind"]["kind"] == "hunke2001"
-        if cfg["current"]["kind"] == "gyre":
-            u, v = idealized.gyre_current(cfg, self.grid)
-            self.grid.current_u.from_numpy(u)
-            self.grid.current_v.from_numpy(v)
-        duration = cfg["time"]["duration"]
-        for key, name in (("wind", "wind_file"), ("current", "current_file")):
-            path = cfg[key]["file"]
-            if not path:
-                continue
-            if key == "wind" and path.lower().endswith((".csv", ".txt")):
-                obj = read_wind_csv(path, "wind.file", self.start, duration)
-            else:
-                if not self.domain.gridded_forcing:
-                    raise ConfigError(f"{path} ({key}.file): gridded forcing is not available "
-                                      f"for domain.kind = {self.domain.kind!r}; allowed: a "
-                                      "basin or lonlat domain (or a CSV wind series)")
-                obj = read_vector_netcdf(path, f"{key}.file", key, self.start, duration,
-                                         self.coords)
-                (ux, uy), (vx, vy) = self.face_positions()
-                obj.prepare("u", ux, uy, "u")
-                obj.prepare("v", vx, vy, "v")
-            setattr(self, name, obj)
-        if cfg["wind"]["perturbation"]:
-            self.wind_perturbation = read_wind_csv(
-                cfg["wind"]["perturbation"], "wind.perturbation", self.start, duration)
+    def _forcing_sources(self, cfg: dict) -> None:
+        """The wind and current sources of the case, started (set where they are steady)."""
+        self.wind = sources.make_wind(cfg, self.start, self.face_positions, self.domain,
+                                      self._launch)
+        self.current = sources.make_current(cfg, self.grid, self.start, self.face_positions,
+                                            self.domain)
+        self.wind.start(self.grid)
+        self.current.start(self.grid)
 
     def _file_points(self, x, y):
         """Plane points of the kernels (1-D axes, meshed [i, j]) in the input files'
@@ -337,38 +276,12 @@ class Model:
         return h, n
 
     def update_forcing(self) -> None:
-        """Time-dependent forcing at the middle of the coming step."""
-        g = self.grid
+        """Time-dependent forcing at the middle of the coming step
+        (:mod:`taichi_ice.forcing.sources`)."""
         t = self.time + 0.5 * self.dt
-        if self.wind is not None:
-            cx, cy = self.wind.centre(t)
-            self._launch(self.wind.fill, g, g.x_origin, g.y_origin, cx, cy)
-        if self.hunke_wind:
-            self._launch(idealized.hunke_wind, g, t)
-        # wind = wind.scale x the wind + wind.perturbation: set whole where the wind is
-        # one vector (a CSV series; the case keys, scaled once at the start, re-set only
-        # when a perturbation varies), scaled and shifted where a kernel or file filled it
-        s = self.wind_scale
-        du, dv = self.wind_perturbation.at(t) if self.wind_perturbation is not None else (0, 0)
-        gridded = hasattr(self.wind_file, "prepare")        # a NetCDF (not a CSV series)
-        if gridded:
-            g.wind_u.from_numpy(self.wind_file.at(t, "u"))
-            g.wind_v.from_numpy(self.wind_file.at(t, "v"))
-        if self.wind_file is not None and not gridded:
-            wu, wv = self.wind_file.at(t)
-            self._launch(_uniform_wind, g, s * wu + du, s * wv + dv)
-        elif self.wind is None and not self.hunke_wind and not gridded:
-            if self.wind_perturbation is not None:
-                self._launch(_uniform_wind, g, self.wind_base[0] + du, self.wind_base[1] + dv)
-        elif s != 1.0 or du != 0.0 or dv != 0.0:
-            self._launch(_scale_add_wind, g, s, du, dv)
-        if self.current_file is not None:
-            g.current_u.from_numpy(self.current_file.at(t, "u"))
-            g.current_v.from_numpy(self.current_file.at(t, "v"))
-        if self.tide is not None:
-            from ..ocean.shallow_water import couple
-            self.tide.advance_to(t)
-            couple(self.tide, g)
+        self.wind.fill(self.grid, t)
+        self.current.fill(self.grid, t)
+        self.tide_forcing.fill(self.grid, t)
 
     def set_uniform_forcing(self, wind_u: float, wind_v: float,
                             current_u: float = 0.0, current_v: float = 0.0) -> None:

@@ -360,10 +360,11 @@ def test_wind_scale_and_perturbation_on_every_wind(arch, tmp_path):
     """wind = wind.scale x the case's wind + the wind.perturbation series (linear in time,
     at the middle of the coming step), for the uniform wind (set once, so the perturbation
     must not accumulate over steps) and for the analytic Hunke wind (a kernel fills it:
-    the scale-and-add kernel of model.py)."""
+    the scale-and-add kernel of forcing/sources.py)."""
     from conftest import FIXED_SOLVE_TABLE
     from taichi_ice.config import load_case
-    from taichi_ice.core.model import Model, wind_vector
+    from taichi_ice.core.model import Model
+    from taichi_ice.forcing.sources import wind_vector
     path = tmp_path / "pert.csv"
     times = np.array([0.0, 600.0, 1200.0])
     du, dv = np.array([1.0, -2.0, 0.5]), np.array([0.0, 3.0, -1.0])

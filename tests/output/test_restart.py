@@ -240,11 +240,12 @@ NAN_SCRIPT = """
 import sys
 from taichi_ice.driver import cli
 from taichi_ice.core import model
+from taichi_ice.forcing import sources
 orig = model.Model.update_forcing
 def poisoned(self):
     orig(self)
     if self.time >= {t_bad}:           # the wind turns to NaN: as a broken forcing would
-        model._uniform_wind(self.grid, float("nan"), 0.0)
+        sources.uniform_wind(self.grid, float("nan"), 0.0)
 model.Model.update_forcing = poisoned
 sys.exit(cli.main(sys.argv[1:]))
 """
