@@ -47,13 +47,15 @@ def _pos(unit, default, doc, hi=None):
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "case": {
-        "name": Key(str, "", doc="run name; default: the case file's stem"),
+        "name": Key(str, "", doc="run name, and the default output directory "
+                                   "runs/<name>; default: the case file's stem"),
         "description": Key(str, "", doc="free text, copied into the output"),
     },
     "domain": {
         "kind": Key(str, "basin", choices=("basin", "arctic", "lonlat"),
                     doc="basin: a closed all-water rectangle; arctic: the EPSG:3413 plane "
-                        "from arctic.x_min, arctic.y_min with real land and March-like ice; "
+                        "from arctic.x_min, arctic.y_min with real land and March-like ice "
+                        "(the [arctic] keys); "
                         "lonlat: a longitude-latitude grid (domain.lon_min ... grid.dlon) "
                         "with land from global-land-mask and depth from ocean.bathymetry"),
         "lon_min": Key(float, 0.0, "degree_east", lo=-180.0, hi=360.0,
@@ -64,13 +66,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        doc="lonlat: south edge of the domain"),
         "lat_max": Key(float, 1.0, "degree_north", lo=-85.0, hi=85.0,
                        doc="lonlat: north edge of the domain"),
-        "length_x": _pos("m", 20000.0, "basin length in x (west-east)"),
-        "length_y": _pos("m", 20000.0, "basin length in y (south-north)"),
+        "length_x": _pos("m", 20000.0, "length of the closed rectangular domain in x "
+                                          "(west-east); lonlat: derived from domain.lon_min "
+                                          "... lat_max, leave it out"),
+        "length_y": _pos("m", 20000.0, "length of the closed rectangular domain in y "
+                                          "(south-north); lonlat: derived, leave it out"),
     },
     "grid": {
-        "dx": _pos("m", 400.0, "cell size in x; must divide domain.length_x"),
+        "dx": _pos("m", 400.0, "cell size in x; must divide domain.length_x; at least 4 x 4 "
+                                "cells; lonlat: derived from grid.dlon, leave it out"),
         "dy": Key(float, None, "m", lo=0.0, open_lo=True,
-                  doc="cell size in y; must divide domain.length_y; default: grid.dx"),
+                  doc="cell size in y; must divide domain.length_y; default: grid.dx; "
+                      "lonlat: derived from grid.dlat, leave it out"),
         "dlon": Key(float, 0.1, "degree", lo=0.0, hi=10.0, open_lo=True,
                     doc="lonlat: cell size in longitude; must divide lon_max - lon_min"),
         "dlat": Key(float, 0.1, "degree", lo=0.0, hi=10.0, open_lo=True,
@@ -81,31 +88,37 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "smoothing_factor": Key(float, 1.0, "", lo=0.5, hi=3.0,
                                 doc="initial SPH smoothing length l0 in particle spacings"),
         "smoothing_min": Key(float, 1.0, "", lo=0.05, hi=1.0,
-                             doc="lower bound of l / l0 (Eq. 18 kept from collapsing)"),
-        "smoothing_max": Key(float, 2.0, "", lo=1.0, hi=10.0, doc="upper bound of l / l0"),
+                             doc="lower bound of l / l0 in Eq. 18 (kept from collapsing); "
+                                 "see docs/validation.md"),
+        "smoothing_max": Key(float, 2.0, "", lo=1.0, hi=10.0,
+                             doc="upper bound of l / l0 in Eq. 18; see docs/validation.md"),
         "drift": Key(str, "euler", choices=("euler", "midpoint"),
                      doc="particle move of Eq. 16: forward Euler with the particle's "
                          "velocity (the paper), or the explicit midpoint rule (second "
-                         "order; one more G2P sample per half-step)"),
+                         "order; one more G2P sample per half-step); see the benchmarks of "
+                         "docs/validation.md"),
     },
     "time": {
         "dt": _pos("s", 9.0, "time step (two half-steps of dt/2)"),
         "duration": _pos("s", 72000.0, "simulated time"),
         "start": Key(str, "", doc="calendar date-time of t = 0, ISO 8601 with its UTC offset "
                                   "(e.g. 2004-01-22T13:40:00+08:00); needed by dated forcing "
-                                  "files and tidal constituents; empty: no calendar"),
+                                  "files and tidal constituents; output times become CF "
+                                  "dates; empty: no calendar"),
     },
     "output": {
-        "interval": _pos("s", 3600.0, "simulated time between field outputs"),
+        "interval": _pos("s", 3600.0, "simulated time between field outputs (plus the first "
+                                       "and the last state)"),
         "pictures": Key(bool, True, doc="render PNGs at the end of the run"),
         "series": Key(str, "", doc="points with a time series file: NAME@X,Y separated by ';' "
-                                   "(lon,lat in degrees on a lonlat grid, else metres)"),
+                                   "(lon,lat in degrees on a lonlat grid, else metres), e.g. "
+                                   "JZ20-2@121.35,40.5"),
         "series_interval": Key(float, 0.0, "s", lo=0.0, hi=1e8,
                                doc="simulated time between series samples (0: every step)"),
         "checkpoint_interval": Key(float, 0.0, "s", lo=0.0, hi=1e10,
                                    doc="simulated time between restart files in "
                                        "checkpoints/ (0: only at the end of the run); the "
-                                       "last two are kept"),
+                                       "last two are kept; see docs/restart.md"),
         "particle_interval": Key(float, 0.0, "s", lo=0.0, hi=1e10,
                                  doc="simulated time between particle-track records in "
                                      "tracks.nc, a CF trajectory file (0: no tracks)"),
@@ -118,7 +131,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                            "background thread (at most one waits behind "
                                            "the one being written); off: Taichi 1.7 holds "
                                            "Python's lock while a kernel runs, so on the CPU "
-                                           "the writes do not overlap the steps"),
+                                           "the writes do not overlap the steps (see "
+                                           "docs/output.md)"),
         "combine": Key(bool, True, doc="at the end, combine the per-record files of "
                                        "records/ into fields.nc and tracks.nc; false: keep "
                                        "them (open with xr.open_mfdataset)"),
@@ -128,15 +142,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "concentration": Key(float, 1.0, "1", lo=0.0, hi=1.0, doc="initial concentration N"),
         "file": Key(str, "", doc="gridded NetCDF of initial thickness and concentration, "
                                  "interpolated to the cells (path relative to the case file); "
-                                 "replaces ice.thickness and ice.concentration"),
+                                 "replaces ice.thickness and ice.concentration; see "
+                                 "docs/forcing.md"),
         "enabled": Key(bool, True, doc="false: no ice, the tide model runs alone"),
         "pattern": Key(str, "uniform", choices=("uniform", "ramp_x", "square",
                                                   "slotted_cylinder"),
-                       doc="where the initial ice is: everywhere; everywhere with the "
+                       doc="basins: where the initial ice is: everywhere; everywhere with the "
                            "concentration rising linearly from 0 (west wall) to "
                            "ice.concentration (east wall); a square of side ice.size; or "
                            "Zalesak's slotted cylinder of diameter ice.size (slot 1/6 of it "
-                           "wide, 5/6 long, open to the south)"),
+                           "wide, 5/6 long, open to the south); particles take the shape at "
+                           "their own positions, the Eulerian grid its cell averages"),
         "centre_x": Key(float, None, "m", doc="square, slotted_cylinder: centre x (from the "
                                                "domain's west edge; default: its middle)"),
         "centre_y": Key(float, None, "m", doc="square, slotted_cylinder: centre y (from the "
@@ -147,10 +163,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "kind": Key(str, "uniform", choices=("uniform", "arctic", "hunke2001"),
                     doc="uniform (wind.speed, wind.direction), the idealised Arctic "
                         "Beaufort high + travelling cyclone ([arctic]), or the analytic "
-                        "box wind of Hunke (2001), periodic over 4 days"),
+                        "box wind of Hunke (2001) on a basin: with s = sin(2 pi t / 4 days) - 3, "
+                        "u_a = 5 + s sin(2 pi x/Lx) sin(pi y/Ly), v_a = 5 + s sin(pi x/Lx) "
+                        "sin(2 pi y/Ly) (m/s)"),
         "speed": Key(float, 0.0, "m/s", lo=0.0, hi=100.0, doc="uniform wind speed"),
         "direction": Key(float, 270.0, "degree", lo=0.0, hi=360.0,
-                         doc="meteorological: where the wind blows from; 270 = from the west"),
+                         doc="meteorological: where the wind blows from; 270 = from the west, "
+                             "toward +x"),
         "file": Key(str, "", doc="wind from a file (path relative to the case file): a CSV "
                                  "series time, speed, direction (uniform in space) or a NetCDF "
                                  "u, v on (time, y, x) or (time, lat, lon)"),
@@ -164,9 +183,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "current": {
         "kind": Key(str, "uniform", choices=("uniform", "gyre"),
-                    doc="uniform (current.speed, current.direction) or the clockwise "
-                        "ocean gyre of Hunke (2001): u = s (2y/Ly - 1), v = -s (2x/Lx - 1) "
-                        "with s = current.speed"),
+                    doc="uniform (current.speed, current.direction) or, on a basin, the "
+                        "clockwise ocean gyre of Hunke (2001): u = s (2y/Ly - 1), "
+                        "v = -s (2x/Lx - 1) with s = current.speed"),
         "speed": Key(float, 0.0, "m/s", lo=0.0, hi=10.0,
                      doc="uniform ocean current speed; gyre: its speed at the walls"),
         "direction": Key(float, 90.0, "degree", lo=0.0, hi=360.0,
@@ -177,7 +196,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "ocean": {
         "depth": _pos("m", 20.0, "uniform still-water depth of a basin (tide model)"),
         "bathymetry": Key(str, "", doc="lonlat: NetCDF depth (m, positive down) on (lat, lon), "
-                                       "interpolated to the cells (path relative to the case)"),
+                                       "bilinear to the cells after its land is filled from the "
+                                       "nearest water (path relative to the case)"),
         "min_depth": _pos("m", 5.0, "shallowest water depth kept: shallower water cells are "
                                     "deepened to it (no wetting and drying)"),
         "dry_depth": Key(float, 0.0, "m", lo=0.0, hi=50.0,
@@ -186,20 +206,25 @@ SCHEMA: dict[str, dict[str, Key]] = {
                              "dry; 0 keeps them, deepened to ocean.min_depth)"),
     },
     "tide": {
-        "enabled": Key(bool, False, doc="run the 2-D shallow-water tide model beside the ice"),
+        "enabled": Key(bool, False, doc="run the 2-D shallow-water tide model beside the ice, "
+                                        "on the same grid"),
         "amplitude": Key(float, 0.5, "m", lo=0.0, hi=20.0,
                          doc="elevation amplitude at the open boundary (without tide.file)"),
         "period": _pos("s", 44714.16, "period of that tide (default M2)"),
         "phase": Key(float, 0.0, "degree", lo=-360.0, hi=360.0,
                      doc="phase lag of that tide: eta = A cos(2 pi t / T - phase)"),
         "file": Key(str, "", doc="CSV of tidal constants (lon, lat, <c>_amp_cm, <c>_gphase_deg "
-                                 "for c in tide.constituents), interpolated to the open boundary"),
-        "constituents": Key(str, "m2,s2,k1,o1", doc="constituents taken from tide.file"),
+                                 "for c in tide.constituents), interpolated to the open boundary; "
+                                 "Greenwich phases, with nodal factors and equilibrium "
+                                 "arguments for time.start"),
+        "constituents": Key(str, "m2,s2,k1,o1",
+                            doc="constituents taken from tide.file, comma-separated: any of "
+                                "m2, s2, n2, k2, k1, o1, p1, q1"),
         "open_boundary": Key(str, "west", doc="domain edges whose water cells carry the "
                                               "prescribed elevation: any of west, east, south, "
                                               "north, comma-separated"),
         "friction": Key(float, 0.0025, "1", lo=0.0, hi=0.1,
-                        doc="quadratic bottom-drag coefficient (0 = frictionless)"),
+                        doc="quadratic bottom-drag coefficient r (0 = frictionless)"),
         "advection": Key(bool, False, doc="keep the momentum advection terms"),
         "spinup": Key(float, 0.0, "s", lo=0.0, hi=1e8,
                       doc="the tide model starts this long before t = 0"),
@@ -211,20 +236,24 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "coriolis": Key(float, 0.0, "1/s", lo=-2e-4, hi=2e-4,
                         doc="Coriolis parameter f (lonlat domains: 2 Omega sin(latitude))"),
         "gravity": _pos("m/s2", 9.81, "gravitational acceleration"),
-        "rho_ice": _pos("kg/m3", 910.0, "ice density"),
-        "rho_water": _pos("kg/m3", 1010.0, "sea-water density"),
-        "rho_air": _pos("kg/m3", 1.29, "air density"),
-        "drag_air": Key(float, 0.0015, "1", lo=0.0, hi=0.1, doc="wind drag coefficient C_a"),
-        "drag_water": Key(float, 0.0045, "1", lo=0.0, hi=0.1, doc="water drag coefficient C_w"),
+        "rho_ice": _pos("kg/m3", 910.0, "ice density (Table 1)"),
+        "rho_water": _pos("kg/m3", 1010.0, "sea-water density (Table 1)"),
+        "rho_air": _pos("kg/m3", 1.29, "air density (Table 1)"),
+        "drag_air": Key(float, 0.0015, "1", lo=0.0, hi=0.1,
+                         doc="wind drag coefficient C_a (Table 1)"),
+        "drag_water": Key(float, 0.0045, "1", lo=0.0, hi=0.1,
+                          doc="water drag coefficient C_w (Table 1)"),
         "strength": Key(str, "shen", choices=("shen", "hibler"),
-                        doc="ice strength law: Shen Mohr-Coulomb (Eq. 5) or Hibler (1979)"),
+                        doc="ice strength law: Shen Mohr-Coulomb (Eq. 5) or Hibler (1979), "
+                            "P = P* h exp(-C (1 - N))"),
         "friction_angle": Key(float, 46.0, "degree", lo=0.0, hi=89.0, open_lo=True,
                               doc="internal friction angle phi (Eq. 5)"),
         "exponent": Key(float, 15.0, "1", lo=0.0, hi=100.0, doc="concentration exponent j (Eq. 5)"),
         "max_concentration": Key(float, 1.0, "1", lo=0.0, hi=1.0, open_lo=True,
                                  doc="N_max (Eq. 5, 20)"),
         "mohr_coulomb": Key(str, "passive", choices=("passive", "switch"),
-                            doc="Eq. 5's sign: passive coefficient always, or active where the "
+                            doc="Eq. 5's sign: the passive coefficient tan^2(pi/4 + phi/2) "
+                                "always, or the active one where the "
                                 "ice diverges faster than physics.switch_divergence"),
         "switch_divergence": Key(float, 1e-6, "1/s", lo=0.0, hi=1.0, open_lo=True,
                                  doc="divergence above which 'switch' uses the active coefficient"),
@@ -234,23 +263,29 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "viscosity_cap": Key(str, "constant", choices=("constant", "proportional"),
                              doc="zeta_max constant (physics.zeta_max) or "
                                  "physics.zeta_max_factor times the strength"),
-        "zeta_max": _pos("Pa s", 1.0e6, "constant bulk-viscosity cap (depth-averaged)"),
+        "zeta_max": _pos("Pa s", 1.0e6, "constant bulk-viscosity cap (depth-averaged; Table 1)"),
         "zeta_max_factor": _pos("s", 2.5e8, "proportional cap: zeta_max = factor * P"),
         "delta_min": _pos("1/s", 2e-9, "floor of the deformation rate Delta"),
         "advection": Key(bool, True, doc="keep the momentum advection terms (Eq. 10, 11)"),
         "latitude": Key(float, None, "degree_north", lo=-90.0, hi=90.0,
                         doc="basin and arctic domains: Coriolis f = 2 Omega sin(latitude) "
-                            "instead of physics.coriolis"),
+                            "(Omega = 7.2921e-5 1/s) instead of physics.coriolis (setting both "
+                            "is an error)"),
         "transport": Key(str, "particles", choices=("particles", "eulerian"),
                          doc="how thickness and concentration move: on the Lagrangian "
                              "particles (the modified PIC method) or advected on the grid "
-                             "by physics.eulerian_scheme (the classic Hibler-type baseline)"),
+                             "by physics.eulerian_scheme (the classic Hibler-type baseline: same "
+                             "grid, momentum solver and rheology; no particles, so no "
+                             "particles.nc and no tracks)"),
         "eulerian_scheme": Key(str, "upwind", choices=("upwind", "van_leer"),
                                doc="Eulerian transport: first-order upwind, or second-order "
-                                   "flux-limited (van Leer limiter)"),
+                                   "flux-limited (van Leer limiter, TVD); both conservative, "
+                                   "directionally split, the order of x and y alternating "
+                                   "by half-step"),
         "dynamics": Key(str, "vp", choices=("vp", "prescribed"),
                         doc="vp: the momentum equation with the viscous-plastic rheology; "
-                            "prescribed: the ice moves with the [prescribed] velocity "
+                            "prescribed: no momentum solve, the ice moves with the [prescribed] "
+                            "velocity "
                             "(advection tests)"),
     },
     "prescribed": {
@@ -262,7 +297,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                      doc="rotation: the sense of the rotation seen from above"),
         "speed": Key(float, 0.1, "m/s", lo=0.0, hi=10.0, doc="uniform: drift speed"),
         "direction": Key(float, 90.0, "degree", lo=0.0, hi=360.0,
-                         doc="uniform: where the ice drifts to; 90 = toward +x"),
+                         doc="uniform: oceanographic, where the ice drifts to; 90 = toward "
+                             "+x"),
     },
     "arctic": {
         "x_min": Key(float, -3.2e6, "m", lo=-6e6, hi=6e6,
@@ -292,7 +328,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "method": Key(str, "jfnk", choices=("picard", "jfnk", "mevp", "aevp"),
                       doc="nonlinear solver of the momentum balance: picard = red-black "
                           "line sweeps; jfnk = Jacobian-free Newton-Krylov; mevp, aevp = "
-                          "modified / adaptive EVP (taichi_ice/core/solvers.py)"),
+                          "modified / adaptive EVP; see docs/solver.md "
+                          "(taichi_ice/core/solvers.py)"),
         "jfnk_iterations": Key(int, 100, "", lo=1, hi=10000,
                                doc="most jfnk Newton steps per half-step"),
         "jfnk_krylov": Key(int, 30, "", lo=1, hi=500,
@@ -318,26 +355,32 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  doc="mevp / aevp: check the residual every so many "
                                      "iterations"),
         "iterations": Key(int, 2000, "", lo=1, hi=100000,
-                          doc="most picard iterations per half-step (exactly so many "
-                              "when solver.tolerance = 0)"),
+                          doc="solver.method = 'picard' only: most picard iterations per "
+                              "half-step (exactly so many, unchecked, when solver.tolerance "
+                              "= 0): the key's old meaning, kept; its default was 2 before "
+                              "jfnk became the default method"),
         "tolerance": Key(float, 1e-3, "", lo=0.0, hi=1.0, open_hi=True,
-                         doc="a solve has converged when its residual norm is at most "
-                             "this fraction of the residual it started from (0: run "
-                             "solver.iterations unchecked)"),
+                         doc="a solve has converged when its scaled residual norm (m/s) is "
+                             "at most this fraction of the one it started from (0: picard "
+                             "runs solver.iterations unchecked; the other methods then stop "
+                             "at solver.residual_floor)"),
         "residual_floor": Key(float, 1e-8, "m/s", lo=0.0, hi=1.0,
-                              doc="a residual norm at most this has converged whatever it "
+                              doc="a scaled residual norm at most this has converged whatever it "
                                   "started from (ice at rest starts at 0)"),
         "rigid_start": Key(str, "free_drift", choices=("free_drift", "previous"),
                            doc="where a checked picard or jfnk solve begins when no ice "
                                "cell deforms faster than delta_min (ice at rest): from "
                                "the free drift, or from the previous velocity "
-                               "(solvers.RigidStart)"),
-        "stop_unconverged": Key(bool, False, doc="stop the run (exit 3) at the first "
+                               "(solvers.RigidStart; see docs/solver.md)"),
+        "stop_unconverged": Key(bool, False, doc="stop the run (exit 3, one line) at the first "
                                                  "solve that does not converge, instead of "
                                                  "a warning in run.log"),
         "p2g": Key(str, "auto", choices=("auto", "atomic", "serial", "tiles"),
-                   doc="P2G scatter: auto = the fastest measured for the backend "
-                       "(tiles on cpu, atomic on GPUs)"),
+                   doc="P2G scatter: tiles (coloured), atomic or serial; auto = the "
+                       "fastest measured for the backend: atomic on GPUs (tiles when "
+                       "solver.deterministic), on the CPU tiles from 1e5 particles and "
+                       "serial below (which compiles one copy of the scatter instead of "
+                       "four); see docs/performance.md"),
         "check_interval": Key(int, 10, "steps", lo=0, hi=100000,
                               doc="check the particles for NaN and for moves of more than "
                                   "solver.cfl_max cells every so many steps, and at each of "
@@ -348,7 +391,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                               "thread counts on GPU backends too (the CPU "
                                               "always is, unless solver.p2g = 'atomic'): "
                                               "bins sorted by particle, P2G in a fixed "
-                                              "order (also --deterministic)"),
+                                              "order (also --deterministic); see "
+                                              "docs/determinism.md"),
         "reorder_interval": Key(int, 10, "steps", lo=0, hi=100000,
                                 doc="put the particle arrays into bin order every so many "
                                     "steps (0 = never)"),
