@@ -8,7 +8,8 @@ any work starts.  Nothing in a case file is executed: it is parsed with :mod:`to
 checked here.
 
 A leaf of the import graph: of the package it imports only modules that do not import it
-back, directly or indirectly (the schema, the variable registry, the tidal constituents).
+back, directly or indirectly (the schema, the error, the domain keys' checks and derived
+extent (:mod:`taichi_ice.domain.keys`), the variable registry, the tidal constituents).
 ``SCHEMA`` and ``Key`` are importable from here too: this is the public entry to cases.
 """
 from __future__ import annotations
@@ -23,11 +24,10 @@ except ModuleNotFoundError:  # Python 3.10
 from pathlib import Path
 from typing import Any
 
+from .domain import keys as domain_keys
+from .domain.keys import EARTH_RADIUS, OMEGA, divides, origin  # noqa: F401 (re-exported)
+from .errors import ConfigError
 from .schema import EDGES, FILE_KEYS, SCHEMA, Key
-
-
-class ConfigError(ValueError):
-    """A case that cannot be run; the message is one line for the user."""
 
 
 def _check_value(src: str, section: str, name: str, key: Key, value: Any) -> Any:
@@ -156,8 +156,7 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
     if not cfg["case"]["name"]:
         cfg["case"]["name"] = stem
     given = {(s, k) for s, t in raw.items() for k in t} | {(s, k) for s, k, _ in items}
-    if cfg["domain"]["kind"] == "lonlat":
-        _lonlat_extent(src, cfg, given)
+    domain_keys.derive(src, cfg, given)            # a lonlat domain's extent in metres
     if cfg["grid"]["dy"] is None:
         cfg["grid"]["dy"] = cfg["grid"]["dx"]
     _coriolis_from_latitude(src, cfg, given)
@@ -174,49 +173,11 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
     return cfg
 
 
-EARTH_RADIUS = 6371000.0   # m, the sphere of the lonlat metric
-OMEGA = 7.2921e-5          # Earth's rotation rate (1/s)
-
-
-def _lonlat_extent(src: str, cfg: dict, given: set) -> None:
-    """Derive the plane lengths of a lonlat domain: x in metres along the domain's middle
-    latitude, y in metres along the meridian (the kernels' computational plane)."""
-    d, g = cfg["domain"], cfg["grid"]
-    preset = {(s, k): cfg[s][k] for s, k in (("domain", "length_x"), ("domain", "length_y"),
-                                             ("grid", "dx"), ("grid", "dy"))}
-    for lo, hi, step in (("lon_min", "lon_max", "dlon"), ("lat_min", "lat_max", "dlat")):
-        if d[hi] <= d[lo]:
-            raise ConfigError(f"{src}: key 'domain.{hi}' = {d[hi]:g} is not above "
-                              f"domain.{lo} = {d[lo]:g}; allowed: {hi} > {lo}")
-        if not _divides(d[hi] - d[lo], g[step]):
-            raise ConfigError(f"{src}: key 'grid.{step}' = {g[step]:g} does not divide "
-                              f"domain.{hi} - domain.{lo} = {d[hi] - d[lo]:g}; allowed: a whole "
-                              "fraction of it")
-    if d["lon_max"] - d["lon_min"] > 360.0:
-        raise ConfigError(f"{src}: the domain spans more than 360 degrees of longitude")
-    nx = round((d["lon_max"] - d["lon_min"]) / g["dlon"])
-    ny = round((d["lat_max"] - d["lat_min"]) / g["dlat"])
-    lat0 = math.radians(0.5 * (d["lat_min"] + d["lat_max"]))
-    g["dx"] = EARTH_RADIUS * math.cos(lat0) * math.radians(g["dlon"])
-    g["dy"] = EARTH_RADIUS * math.radians(g["dlat"])
-    d["length_x"], d["length_y"] = nx * g["dx"], ny * g["dy"]
-    for (section, name), value in preset.items():   # a stored configuration repeats them
-        if (section, name) in given and not (
-                value is not None and math.isclose(value, cfg[section][name], rel_tol=1e-9)):
-            raise ConfigError(f"{src}: key '{section}.{name}' is set, but domain.kind = "
-                              "'lonlat' takes its extent from domain.lon_min ... lat_max and "
-                              "grid.dlon, grid.dlat; allowed: leave it out")
-
-
 def _coriolis_from_latitude(src: str, cfg: dict, given: set) -> None:
     """``physics.latitude`` sets ``physics.coriolis`` = 2 Omega sin(latitude)."""
     ph = cfg["physics"]
     if ph["latitude"] is None:
         return
-    if cfg["domain"]["kind"] == "lonlat":
-        raise ConfigError(f"{src}: key 'physics.latitude' is set, but a lonlat domain takes "
-                          "its Coriolis parameter from each row's latitude; allowed: leave "
-                          "it out")
     f = 2.0 * OMEGA * math.sin(math.radians(ph["latitude"]))
     if ("physics", "coriolis") in given and not math.isclose(ph["coriolis"], f, rel_tol=1e-9,
                                                             abs_tol=1e-15):
@@ -262,11 +223,6 @@ def parse_points(text: str, src: str = "case") -> list:
     return out
 
 
-def _divides(length: float, step: float) -> bool:
-    n = length / step
-    return abs(n - round(n)) < 1e-9 * max(1.0, n) and round(n) >= 1
-
-
 def _check_consistency(src: str, cfg: dict) -> None:
     d, g, t, p = cfg["domain"], cfg["grid"], cfg["time"], cfg["particles"]
     chosen = [w.strip() for w in cfg["output"]["fields"].split(",") if w.strip()]
@@ -277,7 +233,7 @@ def _check_consistency(src: str, cfg: dict) -> None:
             raise ConfigError(f"{src}: key 'output.fields': unknown variable {bad[0]!r}; "
                               "allowed: comma-separated names of " + ", ".join(FIELD_VARS))
     for axis, length, step in (("x", "length_x", "dx"), ("y", "length_y", "dy")):
-        if not _divides(d[length], g[step]):
+        if not divides(d[length], g[step]):
             raise ConfigError(f"{src}: key 'grid.{step}' = {g[step]:g} does not divide "
                               f"domain.{length} = {d[length]:g}; allowed: a whole fraction of it")
     nx, ny = round(d["length_x"] / g["dx"]), round(d["length_y"] / g["dy"])
@@ -289,15 +245,7 @@ def _check_consistency(src: str, cfg: dict) -> None:
     if t["dt"] > t["duration"]:
         raise ConfigError(f"{src}: key 'time.dt' = {t['dt']:g} exceeds time.duration = "
                           f"{t['duration']:g}; allowed: 0 < dt <= duration (s)")
-    if cfg["wind"]["kind"] == "arctic" and cfg["domain"]["kind"] != "arctic":
-        raise ConfigError(f"{src}: key 'wind.kind' = 'arctic' needs domain.kind = 'arctic'; "
-                          "allowed: 'uniform' for a basin")
-    if cfg["domain"]["kind"] == "arctic":
-        a = cfg["arctic"]
-        for axis, lo, length in (("x", a["x_min"], d["length_x"]), ("y", a["y_min"], d["length_y"])):
-            if lo + length > 6e6:
-                raise ConfigError(f"{src}: the domain reaches {axis} = {lo + length:g} m; allowed: "
-                                  f"arctic.{axis}_min + domain.length_{axis} <= 6e6 (EPSG:3413)")
+    domain_keys.check(src, cfg)                    # what the other keys ask of the domain
     start_datetime(cfg, src)
     parse_points(cfg["output"]["series"], src)
     tide = cfg["tide"]
@@ -310,9 +258,6 @@ def _check_consistency(src: str, cfg: dict) -> None:
         raise ConfigError(f"{src}: key 'ice.enabled' = false needs tide.enabled = true; "
                           "allowed: something to simulate")
     if tide["enabled"]:
-        if cfg["domain"]["kind"] == "arctic":
-            raise ConfigError(f"{src}: key 'tide.enabled' = true is not available for "
-                              "domain.kind = 'arctic'; allowed: a basin or lonlat domain")
         if cfg["current"]["file"] or cfg["current"]["speed"] > 0.0:
             key = "current.file" if cfg["current"]["file"] else "current.speed"
             key = "current.kind" if cfg["current"]["kind"] == "gyre" else key
@@ -325,9 +270,6 @@ def _check_consistency(src: str, cfg: dict) -> None:
             raise ConfigError(f"{src}: key 'tide.constituents' = {tide['constituents']!r}; "
                               "allowed: comma-separated names among "
                               + ", ".join(c.lower() for c in CONSTITUENTS))
-        if tide["file"] and cfg["domain"]["kind"] != "lonlat":
-            raise ConfigError(f"{src}: key 'tide.file' needs domain.kind = 'lonlat' (its "
-                              "constants are located by longitude and latitude)")
         if tide["file"] and not cfg["time"]["start"]:
             raise ConfigError(f"{src}: key 'tide.file' needs time.start (the tidal phases "
                               "are Greenwich phases of a calendar date)")
@@ -340,19 +282,10 @@ def _check_consistency(src: str, cfg: dict) -> None:
                           "solver.deterministic: 'auto', 'serial' or 'tiles'")
     ice = cfg["ice"]
     if ice["pattern"] != "uniform":
-        if cfg["domain"]["kind"] != "basin":
-            raise ConfigError(f"{src}: key 'ice.pattern' = {ice['pattern']!r} needs "
-                              "domain.kind = 'basin'; allowed: 'uniform' elsewhere")
         if ice["file"]:
             raise ConfigError(f"{src}: keys 'ice.pattern' and 'ice.file' both give the "
                               "initial ice; allowed: one of them")
-    if cfg["wind"]["kind"] == "hunke2001" and cfg["domain"]["kind"] != "basin":
-        raise ConfigError(f"{src}: key 'wind.kind' = 'hunke2001' needs domain.kind = "
-                          "'basin' (the wind is defined on the box)")
     if cfg["current"]["kind"] == "gyre":
-        if cfg["domain"]["kind"] != "basin":
-            raise ConfigError(f"{src}: key 'current.kind' = 'gyre' needs domain.kind = "
-                              "'basin' (the gyre is defined on the box)")
         if cfg["current"]["file"]:
             raise ConfigError(f"{src}: keys 'current.kind' = 'gyre' and 'current.file' both "
                               "give the current; allowed: one of them")
@@ -362,13 +295,6 @@ def _check_consistency(src: str, cfg: dict) -> None:
     if p["smoothing_min"] > p["smoothing_max"]:
         raise ConfigError(f"{src}: key 'particles.smoothing_min' exceeds "
                           "particles.smoothing_max; allowed: min <= max")
-
-
-def origin(cfg: dict) -> tuple[float, float]:
-    """Projected coordinates of the domain's south-west corner: (0, 0) for a basin."""
-    if cfg["domain"]["kind"] == "arctic":
-        return cfg["arctic"]["x_min"], cfg["arctic"]["y_min"]
-    return 0.0, 0.0
 
 
 def grid_shape(cfg: dict) -> tuple[int, int]:

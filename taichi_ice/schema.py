@@ -269,8 +269,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "advection": Key(bool, True, doc="keep the momentum advection terms (Eq. 10, 11)"),
         "latitude": Key(float, None, "degree_north", lo=-90.0, hi=90.0,
                         doc="basin and arctic domains: Coriolis f = 2 Omega sin(latitude) "
-                            "(Omega = 7.2921e-5 1/s) instead of physics.coriolis (setting both "
-                            "is an error)"),
+                            "(Omega = 7.2921e-5 1/s) instead of physics.coriolis (both set: an "
+                            "error unless they agree, as in a stored configuration)"),
         "transport": Key(str, "particles", choices=("particles", "eulerian"),
                          doc="how thickness and concentration move: on the Lagrangian "
                              "particles (the modified PIC method) or advected on the grid "

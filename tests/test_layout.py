@@ -222,12 +222,12 @@ def test_few_top_level_modules():
 # a test of the domain's kind: cfg["domain"]["kind"], d["kind"], or kind == "basin" ...
 DOMAIN_KIND = re.compile(r'\["domain"\]\s*\[\s*"kind"\s*\]|\bd\["kind"\]'
                          r'|\bkind\s*(?:==|!=|in)\s*[("\']*(?:basin|lonlat|arctic)\b')
-KIND_READERS = ("taichi_ice/config.py", "taichi_ice/schema.py")    # they check the key
+KIND_READERS = ("taichi_ice/schema.py",)             # it declares the key
 
 
 def test_domain_kind_read_only_in_domain():
-    """Only ``domain/`` (its factory) and the key's checks read ``domain.kind``: everything
-    else asks the Domain object (issue 19)."""
+    """Only ``domain/`` reads ``domain.kind`` (its factory, and ``domain/keys.py``: the
+    checks that tie other keys to it); everything else asks the Domain object (issue 19)."""
     found = []
     for path in module_files(PACKAGE).values():
         rel = path.relative_to(PACKAGE.parent).as_posix()

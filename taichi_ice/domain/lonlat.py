@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 
-from ..config import EARTH_RADIUS, OMEGA, ConfigError
+from ..errors import ConfigError
+from .keys import EARTH_RADIUS, OMEGA
 
 SUBSAMPLE = 5              # coastline points per cell side
 LAND_THRESHOLD = 0.5       # a cell is land when more than this fraction of it is
