@@ -1,7 +1,8 @@
 """Benchmark of full half-steps on a synthetic ice-covered basin (a maintainer's tool).
 
     python tools/bench.py --particles 1e6 [--arch cpu] [--fp f64] [--steps 5] --json
-    python tools/bench.py --table [--arch cpu]          # sweep N, markdown table
+    python tools/bench.py --table [--arch cpu]          # sweep N, then the roofline
+    python tools/bench.py --roofline --particles 1e6    # each phase against the machine
     python tools/bench.py --particles 1e6 --peers       # + NumPy and Numba baselines
     python tools/bench.py --particles 1e6 --compare-deterministic   # its cost, side by side
     python tools/bench.py --particles 1e6 --compare-methods   # the momentum solvers' work
@@ -18,6 +19,10 @@ half-step split into one kernel per phase (``Model.stage_calls``), each timed on
 own).  ``--peers`` runs the transfer phases written plainly in
 NumPy and Numba (``tools/baselines.py``) on the same particles, checks they agree with
 taichi_ice and prints the time ratios.  ``--p2g`` chooses the P2G scatter strategy.
+``--roofline`` times each stage of a half-step on its own with a fixed share of the
+momentum solve (``Model.stage_calls(solve=False)``: the viscosities and one Picard
+iteration of line sweeps) and sets it against this machine's bandwidth and compute,
+measured in the same run (``tools/roofline.py``, which states what is counted).
 ``--output`` times the writer of fields.nc against the record count and the grid size
 (``tools/output_bench.py``): ``--configs`` CELLSxRECORDSxZLIB_LEVEL, comma-separated.
 """
@@ -137,6 +142,58 @@ def measure(args) -> tuple[dict, Model]:
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
     }
     return res, m
+
+
+def roofline_run(args) -> dict:
+    """The roofline of ``--particles`` (tools/roofline.py): each stage of a half-step
+    timed on its own (median of ``--steps`` rounds of both sweep orders; the drift by a
+    zero step, so that every round sees the same particles), its bytes and flops, and
+    this machine's limits measured after it in the same process."""
+    import platform
+    import roofline as rl
+    state = backend.init(args.arch, args.fp, threads=args.threads)
+    m = Model(basin(args.particles, args.per_cell, args.p2g, method=args.method))
+    for _ in range(args.warm):
+        m.step()
+    m.reorder()
+    stages = {}
+    names = ("p2g", "viscosities", "sweeps", "g2p", "drift", "binning", "density",
+             "thickness")
+    for first in (True, False):
+        calls = m.stage_calls(first, solve=False, move_particles=False)
+        for call in calls.values():
+            call()                                  # compiled before it is timed
+        stages[first] = calls
+    times = {k: [] for k in names}
+    l_saved = m.particles.smoothing_length.to_numpy()
+    for _ in range(args.steps):
+        for first in (True, False):
+            for k in names:
+                if k == "density":                  # the same l every round
+                    m.particles.smoothing_length.from_numpy(l_saved)
+                times[k].append(_timed(stages[first][k]))
+    t = {("sort" if k == "binning" else k): statistics.median(v) for k, v in times.items()}
+    counts, sph_counts = rl.work(m, state["fp"])
+    limits = rl.machine_limits(state["fp"], m.grid.gpu, mb=args.stream_mib)
+    g = m.grid
+    machine = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            machine = next(line.split(":", 1)[1].strip() for line in f
+                           if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    if g.gpu:
+        try:
+            machine = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
+                                     capture_output=True, text=True, timeout=30
+                                     ).stdout.strip().splitlines()[0]
+        except (OSError, IndexError, subprocess.SubprocessError):
+            machine = state["arch"]
+    return {"particles": m.particles.n, "grid": [g.ny, g.nx], "arch": state["arch"],
+            "fp": state["fp"], "threads": args.threads or os.cpu_count(), "machine": machine,
+            "p2g_mode": g.p2g_mode, "limits": limits, "sph": sph_counts,
+            "roofline": rl.rows(t, counts, limits)}
 
 
 def _grid_bytes(m: Model) -> int:
@@ -397,6 +454,30 @@ def table(args) -> None:
             print(f"| {n:.0e} | failed: {out.stderr.strip().splitlines()[-1:]} |", flush=True)
             continue
         print(_row(json.loads(out.stdout.strip().splitlines()[-1])), flush=True)
+    n = args.roofline_particles
+    cmd = [sys.executable, os.path.abspath(__file__), "--roofline", "--json", "--particles",
+           str(n), "--arch", args.arch, "--steps", str(args.steps), "--warm", str(args.warm),
+           "--per-cell", str(args.per_cell), "--p2g", args.p2g, "--stream-mib",
+           str(args.stream_mib)]
+    for opt in ("fp", "threads"):
+        if getattr(args, opt):
+            cmd += [f"--{opt}", str(getattr(args, opt))]
+    left = None if end is None else end - time.monotonic()
+    print(flush=True)
+    if left is not None and left < 1.0:
+        print(f"Roofline at {n:.0e}: not run, the {args.budget:g} s budget was spent", flush=True)
+        return
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=left)
+    except subprocess.TimeoutExpired:
+        print(f"Roofline at {n:.0e}: stopped at the {args.budget:g} s budget", flush=True)
+        return
+    if out.returncode != 0:
+        print(f"Roofline at {n:.0e}: failed: {out.stderr.strip().splitlines()[-1:]}", flush=True)
+        return
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import roofline as rl
+    print(rl.markdown(json.loads(out.stdout.strip().splitlines()[-1])), flush=True)
 
 
 def main() -> None:
@@ -429,6 +510,12 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--table", action="store_true", help="sweep N (--sizes) and print a table")
     ap.add_argument("--sizes", help="comma-separated N for --table")
+    ap.add_argument("--roofline", action="store_true",
+                    help="each phase of --particles against the machine's measured limits")
+    ap.add_argument("--roofline-particles", type=float, default=1e6,
+                    help="--table: the N of the roofline after the sweep (default 1e6)")
+    ap.add_argument("--stream-mib", type=float, default=256.0,
+                    help="--roofline: MiB per array of the bandwidth copy (default 256)")
     ap.add_argument("--budget", type=float, help="--table: seconds of wall time for all "
                                                  "the sizes together")
     ap.add_argument("--peers", action="store_true", help="also run the NumPy/Numba baselines")
@@ -460,6 +547,12 @@ def main() -> None:
         return
     if args.table:
         table(args)
+        return
+    if args.roofline:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        import roofline as rl
+        r = roofline_run(args)
+        print(json.dumps(r) if args.json else rl.markdown(r))
         return
     res, m = measure(args)
     if args.peers:

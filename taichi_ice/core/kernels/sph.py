@@ -120,23 +120,25 @@ def reorder_stage(p: ti.template()):
 
 @ti.func
 def disc_sum(p: ti.template(), xq, yq, rc, inv_l2):
-    """sum_j m_j exp(-|r_q - r_j|^2 / l^2) over the particles within rc of (xq, yq)."""
+    """sum_j m_j exp(-|r_q - r_j|^2 / l^2) over the particles within rc of (xq, yq).
+
+    The candidates are the bins of the square box around the disc, a run of particles
+    per bin column (issue 20, ``tools/density_study.py``): trimming each column to the
+    disc saves 4 candidates in 49 at two particles per cell, and its square root and
+    divisions per column cost more than they save (the sum is 1.7x faster at 1e6
+    particles on the CPU, the same terms in the same order)."""
     rc2 = rc * rc
     s = 0.0
     i0 = ti.max(int(ti.floor((xq - rc) / p.bin_dx)), 0)
     i1 = ti.min(int(ti.floor((xq + rc) / p.bin_dx)), p.nbx - 1)
+    j0 = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
+    j1 = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
     for i in range(i0, i1 + 1):
-        # only the part of bin column i within rc (a disc, not a square)
-        gap = ti.max(0.0, ti.max(i * p.bin_dx - xq, xq - (i + 1) * p.bin_dx))
-        half = ti.sqrt(ti.max(rc2 - gap * gap, 0.0))
-        j0 = ti.max(int(ti.floor((yq - half) / p.bin_dy)), 0)
-        j1 = ti.min(int(ti.floor((yq + half) / p.bin_dy)), p.nby - 1)
-        if j1 >= j0:
-            # bins j0..j1 of column i are consecutive in the list: one run of particles
-            for q in range(p.cell_start[i * p.nby + j0], p.cell_start[i * p.nby + j1 + 1]):
-                r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
-                if r2 < rc2:
-                    s += p.sorted_mass[q] * exp_neg(r2 * inv_l2)
+        # bins j0..j1 of column i are consecutive in the list: one run of particles
+        for q in range(p.cell_start[i * p.nby + j0], p.cell_start[i * p.nby + j1 + 1]):
+            r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
+            if r2 < rc2:
+                s += p.sorted_mass[q] * exp_neg(r2 * inv_l2, False)   # q < 9: no clamp
     return s
 
 
@@ -165,8 +167,11 @@ def density_stage(g: ti.template(), p: ti.template(), phys: ti.template()):
         rc = CUTOFF * l
         inv_l2 = 1.0 / (l * l)
         s = 0.0
-        for r in range(9):             # the particle and its mirrors (a run-time loop:
-            xq, okx = reflection(x, g.length_x, rc, r % 3)      # one copy of the sum)
+        mirrors = 9                    # the particle and its mirrors (a run-time loop:
+        if rc <= x <= g.length_x - rc and rc <= y <= g.length_y - rc:   # one copy of
+            mirrors = 1                # the sum); no mirror is within rc of the basin
+        for r in range(mirrors):
+            xq, okx = reflection(x, g.length_x, rc, r % 3)
             yq, oky = reflection(y, g.length_y, rc, r // 3)
             if okx and oky:
                 s += disc_sum(p, xq, yq, rc, inv_l2)
