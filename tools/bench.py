@@ -173,6 +173,7 @@ def roofline_run(args) -> dict:
                     m.particles.smoothing_length.from_numpy(l_saved)
                 times[k].append(_timed(stages[first][k]))
     t = {("sort" if k == "binning" else k): statistics.median(v) for k, v in times.items()}
+    m.particles.smoothing_length.from_numpy(l_saved)     # the pairs the density summed
     counts, sph_counts = rl.work(m, state["fp"])
     limits = rl.machine_limits(state["fp"], m.grid.gpu, mb=args.stream_mib)
     g = m.grid

@@ -6,10 +6,14 @@ same run, and each phase's bytes and flops against them (used by ``tools/bench.p
 the last-level cache), as a Taichi kernel and as ``numpy.copyto``; it moves 2 bytes per
 byte copied (a read and a write; write-allocate traffic, where the hardware has it, is not
 counted, so the copy's rate is what a kernel that reads and writes sees).  Compute: a
-Taichi kernel of 8 independent FMA chains per iteration (``x = x * a + b``, 2 flops) on
-every thread: the peak of scalar Taichi code, which is what the phases are (LLVM does not
-vectorise their loops); a SIMD peak would be the vector width times higher.  Each limit is
-the best of ``repeat`` runs.
+Taichi kernel of 8 independent chains of ``x = x * a + b`` per lane (2 flops each), which
+LLVM vectorises across lanes and contracts into FMAs: the machine's SIMD FMA peak as
+Taichi code reaches it.  The phases' loops are not vectorised (gathers, branches, a
+stencil per particle), so their scalar code can reach only 1 / (SIMD lanes) of it: on the
+CPU the scalar peak is given as that share, with the lanes of the widest vector unit in
+``/proc/cpuinfo`` (AVX-512: 512 bits, AVX/AVX2: 256, else SSE2: 128).  (A kernel cannot
+measure the scalar peak directly here: LLVM packs even one lane's independent chains
+into vectors.)  Each limit is the best of ``repeat`` runs.
 
 **Work.**  ``work`` counts, from the kernels' source, the bytes a phase must move to and
 from memory -- every particle or grid array it reads or writes, once (neighbours'
@@ -83,9 +87,21 @@ def _best(fn, repeat: int) -> float:
     return best
 
 
+def simd_lanes(size: int) -> int:
+    """Lanes of ``size``-byte floats in this CPU's widest vector unit (1 if unknown)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next(line for line in f if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return 1
+    bits = 512 if "avx512f" in flags else 256 if "avx" in flags else 128
+    return bits // (8 * size)
+
+
 def machine_limits(fp: str, gpu: bool, mb: float = 256.0, repeat: int = 5) -> dict:
-    """Bandwidth (bytes/s: Taichi copy, numpy copy) and compute (flops/s: Taichi FMA) of
-    this machine in the process' precision ``fp``."""
+    """Bandwidth (bytes/s: Taichi copy, numpy copy) and compute (flops/s: Taichi FMA,
+    vectorised; on the CPU also its scalar share) of this machine in the process'
+    precision ``fp``."""
     dtype = ti.f64 if fp == "f64" else ti.f32
     size = 8 if fp == "f64" else 4
     n = int(mb * 2 ** 20 / size)
@@ -102,13 +118,17 @@ def machine_limits(fp: str, gpu: bool, mb: float = 256.0, repeat: int = 5) -> di
         np.copyto(nb, na)
         t_np = min(t_np, time.perf_counter() - t0)
     del a, b, na, nb
-    lanes = 1 << 20 if gpu else 1 << 12                 # enough to fill an H100
+    lanes = 1 << 20 if gpu else 1 << 14                 # enough to fill an H100
     iterations = 4000
     out = ti.field(dtype, lanes)
     _fma(out, 10)
     t_fma = _best(lambda: _fma(out, iterations), repeat)
     flops = 2.0 * FMA_CHAINS * iterations * lanes
+    scalar = None
+    if not gpu:
+        scalar = flops / t_fma / simd_lanes(size)
     return {"stream_mib": mb,
+            "flops_scalar": scalar,
             "bandwidth_taichi": 2.0 * n * size / t_ti,
             "bandwidth_numpy": 2.0 * n * size / t_np,
             "bandwidth": max(2.0 * n * size / t_ti, 2.0 * n * size / t_np),
@@ -186,7 +206,9 @@ def rows(times: dict, counts: dict, limits: dict) -> list[dict]:
         t = times[name]
         bw, fl = nbytes / t, flops / t
         fb, ff = bw / limits["bandwidth"], fl / limits["flops"]
+        fs = fl / limits["flops_scalar"] if limits.get("flops_scalar") else None
         out.append({"phase": name, "seconds": t, "bytes": nbytes, "flops": flops,
+                    "scalar_fraction": fs,
                     "intensity": flops / nbytes if nbytes else 0.0,
                     "bandwidth": bw, "flop_rate": fl,
                     "bandwidth_fraction": fb, "flops_fraction": ff,
@@ -200,17 +222,21 @@ def markdown(res: dict) -> str:
              f"{res['grid'][0]} cells), {res['arch']}/{res['fp']}, {res['threads']} threads, "
              f"{res['machine']}.  Limits measured in the same run: copy "
              f"{lim['bandwidth_taichi'] / 1e9:.1f} GB/s (Taichi), "
-             f"{lim['bandwidth_numpy'] / 1e9:.1f} GB/s (numpy); scalar FMA "
-             f"{lim['flops'] / 1e9:.1f} GFLOP/s (Taichi).  SPH: "
+             f"{lim['bandwidth_numpy'] / 1e9:.1f} GB/s (numpy); FMA "
+             f"{lim['flops'] / 1e9:.1f} GFLOP/s (Taichi, vectorised)"
+             + (f", scalar {lim['flops_scalar'] / 1e9:.1f} GFLOP/s (its 1 / SIMD lanes)"
+                if lim.get("flops_scalar") else "") + ".  SPH: "
              f"{res['sph']['candidates_per_particle']:.1f} candidates and "
              f"{res['sph']['pairs_per_particle']:.1f} pairs per particle.",
              "",
              "| phase | ms | MB moved | MFLOP | flop/byte | GB/s | % of bandwidth | "
-             "GFLOP/s | % of FMA peak |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "GFLOP/s | % of FMA peak | % of scalar peak |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["roofline"]:
         lines.append(f"| {r['phase']} | {1e3 * r['seconds']:.2f} | {r['bytes'] / 1e6:.1f} | "
                      f"{r['flops'] / 1e6:.1f} | {r['intensity']:.2f} | "
                      f"{r['bandwidth'] / 1e9:.2f} | {100 * r['bandwidth_fraction']:.0f} | "
-                     f"{r['flop_rate'] / 1e9:.2f} | {100 * r['flops_fraction']:.0f} |")
+                     f"{r['flop_rate'] / 1e9:.2f} | {100 * r['flops_fraction']:.0f} | "
+                     + (f"{100 * r['scalar_fraction']:.0f} |" if r.get("scalar_fraction")
+                        is not None else "-- |"))
     return "\n".join(lines)
