@@ -6,7 +6,8 @@
 #
 #   bash tools/gpu_check.sh [RESULT_FILE]
 #
-# Order, most valuable first: the benchmark at 1e6, 1e7 and 1e8 particles (f32); the
+# Order, most valuable first: the benchmark at 1e6, 1e7 and 1e8 particles (f32) and the
+# roofline of each phase at GPU_CHECK_ROOFLINE particles (default: the first size); the
 # kernel tests with --arch cuda; f64 at 1e7; the P2G strategies at 1e7; the cost of the
 # deterministic mode at 1e7.  Each step gets at most its share and never more than what is
 # left of the budget; a step that is cut says so in the file.
@@ -23,6 +24,7 @@ BUDGET="${GPU_CHECK_BUDGET:-480}"
 # for trying the script elsewhere: GPU_CHECK_ARCH=cpu GPU_CHECK_SIZES=1e4,1e5 ...
 ARCH="${GPU_CHECK_ARCH:-cuda}"
 SIZES="${GPU_CHECK_SIZES:-1e6,1e7,1e8}"
+ROOFLINE="${GPU_CHECK_ROOFLINE:-${SIZES%%,*}}"
 END=$(( $(date +%s) + BUDGET ))
 export ENABLE_TAICHI_HEADER_PRINT=false TI_LOG_LEVEL=warn PYTHONUNBUFFERED=1
 
@@ -63,9 +65,9 @@ step() {
   # (its row says so) before the step's timeout would kill the table mid-row
   share=$(( (END - $(date +%s)) * 2 / 3 ))
   [ "$share" -gt 230 ] && share=230
-  step "$share" "benchmark, $ARCH f32 ($SIZES particles)" \
+  step "$share" "benchmark, $ARCH f32 ($SIZES particles; roofline at $ROOFLINE)" \
     python3 tools/bench.py --table --arch $ARCH --fp f32 --sizes $SIZES --steps 5 --warm 5 \
-    --budget $(( share > 20 ? share - 10 : 10 ))
+    --roofline-particles $ROOFLINE --budget $(( share > 20 ? share - 10 : 10 ))
   # -o addopts="": one process (the GPU machine has no pytest-xdist); -v: a
   # line per test as it ends, so a cut run still says which passed
   step 150 "kernel tests on $ARCH" \
