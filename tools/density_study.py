@@ -20,7 +20,9 @@ Variants (flags of one kernel, so each is the reference but for what it names):
               without a branch, then the exponentials of the buffer in one loop;
 ``all``       every candidate's q = r^2 / l^2 into the buffer, then the exponentials of
               those within by a select;
-``small``     exp without its clamp at q = 700 (the sum's q is below 9);
+``small``     exp without its clamp at q = 700 (the sum's q is below 9): ~5 % faster, but
+              no longer the same bits (7.5e-16): without the clamp in between, fast-math
+              reassociates (r^2 / l^2) log2(e) into r^2 (log2(e) / l^2);
 ``interior``  the particles with no wall within rc skip the loop over the mirrors.
 
 Tried and dropped before this tool kept them (same machine, 1e6 particles, f64): exp's
@@ -102,10 +104,25 @@ CAP = 64       # the local pairs' buffer of "compact" and "all" (flushed before 
 
 
 @ti.func
+def _exp_neg_unclamped(q):
+    """funcs.exp_neg (f64) without its clamp at q = 700."""
+    t = q * 1.4426950408889634
+    n = ti.round(t)
+    f = (n - t) * 0.6931471805599453
+    f2 = f * f
+    f4 = f2 * f2
+    lo = (1.0 + f) + f2 * (0.5 + f * (1.0 / 6.0))
+    hi = ((1.0 / 24.0 + f * (1.0 / 120.0)) + f2 * (1.0 / 720.0 + f * (1.0 / 5040.0))
+          + f4 * (1.0 / 40320.0))
+    bits = (1023 - ti.cast(n, ti.i64)) << 52
+    return (lo + f4 * hi) * ti.bit_cast(bits, ti.f64)
+
+
+@ti.func
 def _exp(q, small: ti.template()):
     e = 0.0
     if ti.static(small):
-        e = exp_neg(q, False)                  # without its clamp at 700
+        e = _exp_neg_unclamped(q)
     else:
         e = exp_neg(q)
     return e
@@ -244,6 +261,7 @@ VARIANTS = {     # name -> (square box, pair loop, exp without its clamp, interi
     "square": (True, "branch", False, False),
     "square+small": (True, "branch", True, False),
     "square+small+interior": (True, "branch", True, True),
+    "square+interior": (True, "branch", False, True),
     "compact": (False, "compact", False, False),
     "square+compact": (True, "compact", False, False),
     "square+compact+small": (True, "compact", True, False),

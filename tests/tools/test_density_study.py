@@ -1,7 +1,7 @@
 """The SPH density of issue 20 against the kernel it replaced (kept verbatim in
-tools/density_study.py): the same density and smoothing length to 1e-12 in f64, for
-particles in the interior and next to the walls (their mirrors), and every variant of the
-study the same."""
+tools/density_study.py): the same density and smoothing length, bit for bit on the cpu in
+f64 (the same terms in the same order), for particles in the interior and next to the
+walls (their mirrors); and the study's variants the same to 1e-12."""
 import sys
 from pathlib import Path
 
@@ -29,6 +29,9 @@ def test_density_equals_the_kernel_it_replaced(arch, fp_tol):
     sph.density(g, p, phys)
     d, rd = p.density.to_numpy(), ref_d.to_numpy()
     tol = max(fp_tol, 1e-12)
+    if arch == "cpu":
+        np.testing.assert_array_equal(d, rd)
+        np.testing.assert_array_equal(p.smoothing_length.to_numpy(), ref_l.to_numpy())
     np.testing.assert_allclose(d, rd, rtol=tol)
     np.testing.assert_allclose(p.smoothing_length.to_numpy(), ref_l.to_numpy(), rtol=tol)
     x = p.x.to_numpy()
@@ -37,7 +40,10 @@ def test_density_equals_the_kernel_it_replaced(arch, fp_tol):
     # the walls' mirrors matter: without them the density there would be ~half
     assert np.median(rd[wall]) > 0.8 * np.median(rd[~wall])
     p.smoothing_length.from_numpy(l_in)
-    for name in ("square+compact+small+interior", "square+all+small", "select"):
+    names = ["square+compact", "square+interior", "select"]
+    if arch == "cpu":                       # the unclamped exp is written for f64
+        names += ["square+compact+small+interior", "square+all+small"]
+    for name in names:
         out_d, out_l = ti.field(float, p.n), ti.field(float, p.n)
         ds.variant(g, p, phys, out_d, out_l, *ds.VARIANTS[name])
         np.testing.assert_allclose(out_d.to_numpy(), rd, rtol=tol, err_msg=name)

@@ -17,18 +17,14 @@ def _double_precision() -> bool:
 
 
 @ti.func
-def exp_neg(q, clamp: ti.template() = True):
+def exp_neg(q):
     """exp(-q) for q >= 0 (0 past q = 700), as 2^-n e^f with n = round(q log2 e) put into
     the exponent bits and e^f, |f| <= ln2 / 2, a Taylor polynomial evaluated by Estrin's
-    scheme (short dependency chains).  ``clamp=False`` leaves out the clamp at 700, for
-    callers that know q is smaller (the SPH sum: q < 9): the same value, one operation
-    fewer.
+    scheme (short dependency chains).
 
     The SPH sum (Eq. 17) spent most of its time in libm's exp; this is ~3x faster on the
     CPU.  Relative error < 3e-10 in f64 (degree 8), < 2e-7 in f32 (degree 6)."""
-    t = q * _LOG2E
-    if ti.static(clamp):
-        t = ti.min(q, 700.0) * _LOG2E
+    t = ti.min(q, 700.0) * _LOG2E
     n = ti.round(t)
     f = (n - t) * _LN2
     f2 = f * f

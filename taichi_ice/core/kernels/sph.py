@@ -125,8 +125,8 @@ def disc_sum(p: ti.template(), xq, yq, rc, inv_l2):
     The candidates are the bins of the square box around the disc, a run of particles
     per bin column (issue 20, ``tools/density_study.py``): trimming each column to the
     disc saves 4 candidates in 49 at two particles per cell, and its square root and
-    divisions per column cost more than they save (the sum is 1.7x faster at 1e6
-    particles on the CPU, the same terms in the same order)."""
+    divisions per column cost more than they save.  The same terms in the same order:
+    the same bits as the trimmed walk."""
     rc2 = rc * rc
     s = 0.0
     i0 = ti.max(int(ti.floor((xq - rc) / p.bin_dx)), 0)
@@ -138,7 +138,7 @@ def disc_sum(p: ti.template(), xq, yq, rc, inv_l2):
         for q in range(p.cell_start[i * p.nby + j0], p.cell_start[i * p.nby + j1 + 1]):
             r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
             if r2 < rc2:
-                s += p.sorted_mass[q] * exp_neg(r2 * inv_l2, False)   # q < 9: no clamp
+                s += p.sorted_mass[q] * exp_neg(r2 * inv_l2)
     return s
 
 
