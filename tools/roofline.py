@@ -10,8 +10,9 @@ Taichi kernel of 8 independent chains of ``x = x * a + b`` per lane (2 flops eac
 LLVM vectorises across lanes and contracts into FMAs: the machine's SIMD FMA peak as
 Taichi code reaches it.  The phases' loops are not vectorised (gathers, branches, a
 stencil per particle), so their scalar code can reach only 1 / (SIMD lanes) of it: on the
-CPU the scalar peak is given as that share, with the lanes of the widest vector unit in
-``/proc/cpuinfo`` (AVX-512: 512 bits, AVX/AVX2: 256, else SSE2: 128).  (A kernel cannot
+CPU the scalar peak is given as that share of the f64 kernel's rate (a scalar unit does
+as many f32 as f64 operations a cycle), with the f64 lanes of the widest vector unit in
+``/proc/cpuinfo`` (AVX-512: 8, AVX/AVX2: 4, else SSE2: 2).  (A kernel cannot
 measure the scalar peak directly here: LLVM packs even one lane's independent chains
 into vectors.)  Each limit is the best of ``repeat`` runs.
 
@@ -61,7 +62,7 @@ def _copy(a: ti.template(), b: ti.template()):
 @ti.kernel
 def _fma(out: ti.template(), iterations: ti.i32):
     for t in out:
-        x0 = ti.cast(t, float) * 1e-9
+        x0 = ti.cast(t, out.dtype) * 1e-9
         x1, x2, x3, x4, x5, x6, x7 = x0 + 1, x0 + 2, x0 + 3, x0 + 4, x0 + 5, x0 + 6, x0 + 7
         a, b = 0.999999, 1e-7
         for _ in range(iterations):
@@ -125,8 +126,11 @@ def machine_limits(fp: str, gpu: bool, mb: float = 256.0, repeat: int = 5) -> di
     t_fma = _best(lambda: _fma(out, iterations), repeat)
     flops = 2.0 * FMA_CHAINS * iterations * lanes
     scalar = None
-    if not gpu:
-        scalar = flops / t_fma / simd_lanes(size)
+    if not gpu:                     # a scalar unit does as many f32 as f64 flops a cycle
+        wide = ti.field(ti.f64, lanes)
+        _fma(wide, 10)
+        t_wide = _best(lambda: _fma(wide, iterations), repeat)
+        scalar = 2.0 * FMA_CHAINS * iterations * lanes / t_wide / simd_lanes(8)
     return {"stream_mib": mb,
             "flops_scalar": scalar,
             "bandwidth_taichi": 2.0 * n * size / t_ti,
