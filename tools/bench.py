@@ -439,46 +439,41 @@ def table(args) -> None:
         cmd = [sys.executable, os.path.abspath(__file__), "--json", "--particles", str(n),
                "--arch", args.arch, "--steps", str(args.steps), "--warm", str(args.warm),
                "--per-cell", str(args.per_cell), "--p2g", args.p2g]
-        for opt in ("fp", "threads"):
-            if getattr(args, opt):
-                cmd += [f"--{opt}", str(getattr(args, opt))]
-        left = None if end is None else end - time.monotonic()
-        if left is not None and left < 1.0:
-            print(f"| {n:.0e} | not run: the {args.budget:g} s budget was spent |", flush=True)
-            continue
-        try:
-            out = subprocess.run(cmd, capture_output=True, text=True, timeout=left)
-        except subprocess.TimeoutExpired:
-            print(f"| {n:.0e} | stopped at the {args.budget:g} s budget |", flush=True)
-            continue
-        if out.returncode != 0:
-            print(f"| {n:.0e} | failed: {out.stderr.strip().splitlines()[-1:]} |", flush=True)
-            continue
-        print(_row(json.loads(out.stdout.strip().splitlines()[-1])), flush=True)
+        r = _child(cmd, args, end, f"| {n:.0e} | ", " |")
+        if r is not None:
+            print(_row(r), flush=True)
     n = args.roofline_particles
     cmd = [sys.executable, os.path.abspath(__file__), "--roofline", "--json", "--particles",
            str(n), "--arch", args.arch, "--steps", str(args.steps), "--warm", str(args.warm),
            "--per-cell", str(args.per_cell), "--p2g", args.p2g, "--stream-mib",
            str(args.stream_mib)]
+    print(flush=True)
+    r = _child(cmd, args, end, f"Roofline at {n:.0e}: ", "")
+    if r is not None:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        import roofline as rl
+        print(rl.markdown(r), flush=True)
+
+
+def _child(cmd: list, args, end, head: str, tail: str):
+    """Run ``cmd`` (+ --fp, --threads) in a child process within what is left of the
+    budget (``end``): its JSON, or None after printing head + why + tail."""
     for opt in ("fp", "threads"):
         if getattr(args, opt):
-            cmd += [f"--{opt}", str(getattr(args, opt))]
+            cmd = cmd + [f"--{opt}", str(getattr(args, opt))]
     left = None if end is None else end - time.monotonic()
-    print(flush=True)
     if left is not None and left < 1.0:
-        print(f"Roofline at {n:.0e}: not run, the {args.budget:g} s budget was spent", flush=True)
-        return
+        print(f"{head}not run: the {args.budget:g} s budget was spent{tail}", flush=True)
+        return None
     try:
         out = subprocess.run(cmd, capture_output=True, text=True, timeout=left)
     except subprocess.TimeoutExpired:
-        print(f"Roofline at {n:.0e}: stopped at the {args.budget:g} s budget", flush=True)
-        return
+        print(f"{head}stopped at the {args.budget:g} s budget{tail}", flush=True)
+        return None
     if out.returncode != 0:
-        print(f"Roofline at {n:.0e}: failed: {out.stderr.strip().splitlines()[-1:]}", flush=True)
-        return
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    import roofline as rl
-    print(rl.markdown(json.loads(out.stdout.strip().splitlines()[-1])), flush=True)
+        print(f"{head}failed: {out.stderr.strip().splitlines()[-1:]}{tail}", flush=True)
+        return None
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:

@@ -76,6 +76,20 @@ def _ref_disc_sum(p: ti.template(), xq, yq, rc, inv_l2):
     return s
 
 
+@ti.func
+def _finish(g: ti.template(), p: ti.template(), phys: ti.template(), k, s, inv_l2,
+            out_d: ti.template(), out_l: ti.template()):
+    """Eq. (17)'s density from the sum, then Eq. (18)'s bounded smoothing length."""
+    l, y = p.smoothing_length[k], p.y[k]
+    dens = s * inv_l2 / math.pi / x_scale(g, y)
+    out_d[k] = dens
+    l0 = p.smoothing_length0[k]
+    lnew = l
+    if dens > 0.0:
+        lnew = l0 * ti.sqrt(p.density0[k] / dens)
+    out_l[k] = ti.min(ti.max(lnew, phys.l_min * l0), phys.l_max * l0)
+
+
 @ti.kernel
 def reference(g: ti.template(), p: ti.template(), phys: ti.template(),
               out_d: ti.template(), out_l: ti.template()):
@@ -90,13 +104,7 @@ def reference(g: ti.template(), p: ti.template(), phys: ti.template(),
             yq, oky = sph.reflection(y, g.length_y, rc, r // 3)
             if okx and oky:
                 s += _ref_disc_sum(p, xq, yq, rc, inv_l2)
-        dens = s * inv_l2 / math.pi / x_scale(g, y)
-        out_d[k] = dens
-        l0 = p.smoothing_length0[k]
-        lnew = l
-        if dens > 0.0:
-            lnew = l0 * ti.sqrt(p.density0[k] / dens)
-        out_l[k] = ti.min(ti.max(lnew, phys.l_min * l0), phys.l_max * l0)
+        _finish(g, p, phys, k, s, inv_l2, out_d, out_l)
 
 
 # ------------------------------------------------------------------------- the variants
@@ -216,44 +224,7 @@ def variant(g: ti.template(), p: ti.template(), phys: ti.template(), out_d: ti.t
             yq, oky = sph.reflection(y, g.length_y, rc, r // 3)
             if okx and oky:
                 s += _disc_sum(p, xq, yq, rc, inv_l2, square, pair, small)
-        dens = s * inv_l2 / math.pi / x_scale(g, y)
-        out_d[k] = dens
-        l0 = p.smoothing_length0[k]
-        lnew = l
-        if dens > 0.0:
-            lnew = l0 * ti.sqrt(p.density0[k] / dens)
-        out_l[k] = ti.min(ti.max(lnew, phys.l_min * l0), phys.l_max * l0)
-
-
-@ti.kernel
-def pairs(g: ti.template(), p: ti.template(), square: ti.template(), out: ti.template()):
-    """out = (candidates visited, pairs within the cutoff) of a variant's bin walk."""
-    out[0], out[1] = 0, 0
-    for k in range(p.n):
-        x, y, l = p.x[k], p.y[k], p.smoothing_length[k]
-        rc = CUTOFF * l
-        rc2 = rc * rc
-        for r in range(9):
-            xq, okx = sph.reflection(x, g.length_x, rc, r % 3)
-            yq, oky = sph.reflection(y, g.length_y, rc, r // 3)
-            if okx and oky:
-                i0 = ti.max(int(ti.floor((xq - rc) / p.bin_dx)), 0)
-                i1 = ti.min(int(ti.floor((xq + rc) / p.bin_dx)), p.nbx - 1)
-                for i in range(i0, i1 + 1):
-                    j0 = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
-                    j1 = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
-                    if ti.static(not square):
-                        gap = ti.max(0.0, ti.max(i * p.bin_dx - xq, xq - (i + 1) * p.bin_dx))
-                        half = ti.sqrt(ti.max(rc2 - gap * gap, 0.0))
-                        j0 = ti.max(int(ti.floor((yq - half) / p.bin_dy)), 0)
-                        j1 = ti.min(int(ti.floor((yq + half) / p.bin_dy)), p.nby - 1)
-                    if j1 >= j0:
-                        for q in range(p.cell_start[i * p.nby + j0],
-                                       p.cell_start[i * p.nby + j1 + 1]):
-                            r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
-                            ti.atomic_add(out[0], 1)
-                            if r2 < rc2:
-                                ti.atomic_add(out[1], 1)
+        _finish(g, p, phys, k, s, inv_l2, out_d, out_l)
 
 
 VARIANTS = {     # name -> (square box, pair loop, exp without its clamp, interior path)
@@ -328,11 +299,11 @@ def main() -> None:
             ti.sync()
             times[k].append(own if own is not None else time.perf_counter() - t0)
     ref_d, ref_l = (f.to_numpy() for f in outs["reference"])
-    counter = ti.field(ti.i64, 2)
+    import roofline
     counts = {}
     for sq in (False, True):
-        pairs(g, p, sq, counter)
-        counts[sq] = counter.to_numpy()
+        cand, within = roofline.pair_counts(m, sq)
+        counts[sq] = (cand.sum(dtype=np.int64), within.sum(dtype=np.int64))
     rows = {}
     for k in names:
         d, l = (f.to_numpy() for f in outs[k])

@@ -141,10 +141,11 @@ def machine_limits(fp: str, gpu: bool, mb: float = 256.0, repeat: int = 5) -> di
 
 @ti.kernel
 def _pair_counts(g: ti.template(), p: ti.template(), cand: ti.template(),
-                 within: ti.template()):
+                 within: ti.template(), square: ti.template()):
     """Per particle: candidates visited and pairs within the cutoff of the density's bin
     walk (:func:`taichi_ice.core.kernels.sph.disc_sum`: the bin columns of the square
-    box around the particle and around its wall mirrors)."""
+    box around the particle and around its wall mirrors; ``square=False``: each column
+    trimmed to the disc, as the kernel before issue 20 walked)."""
     for k in range(p.n):
         x, y, l = p.x[k], p.y[k], p.smoothing_length[k]
         rc = sph.CUTOFF * l
@@ -156,26 +157,32 @@ def _pair_counts(g: ti.template(), p: ti.template(), cand: ti.template(),
             if okx and oky:
                 i0 = ti.max(int(ti.floor((xq - rc) / p.bin_dx)), 0)
                 i1 = ti.min(int(ti.floor((xq + rc) / p.bin_dx)), p.nbx - 1)
-                j0 = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
-                j1 = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
                 for i in range(i0, i1 + 1):
-                    a = p.cell_start[i * p.nby + j0]
-                    b = p.cell_start[i * p.nby + j1 + 1]
-                    nc += b - a
-                    for q in range(a, b):
-                        r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
-                        if r2 < rc2:
-                            nw += 1
+                    j0 = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
+                    j1 = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
+                    if ti.static(not square):
+                        gap = ti.max(0.0, ti.max(i * p.bin_dx - xq, xq - (i + 1) * p.bin_dx))
+                        half = ti.sqrt(ti.max(rc2 - gap * gap, 0.0))
+                        j0 = ti.max(int(ti.floor((yq - half) / p.bin_dy)), 0)
+                        j1 = ti.min(int(ti.floor((yq + half) / p.bin_dy)), p.nby - 1)
+                    if j1 >= j0:
+                        a = p.cell_start[i * p.nby + j0]
+                        b = p.cell_start[i * p.nby + j1 + 1]
+                        nc += b - a
+                        for q in range(a, b):
+                            r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
+                            if r2 < rc2:
+                                nw += 1
         cand[k] = nc
         within[k] = nw
 
 
-def pair_counts(m) -> tuple[np.ndarray, np.ndarray]:
+def pair_counts(m, square: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Per particle (candidates, pairs within the cutoff) of the density on the model's
-    particles as they are binned now."""
+    particles as they are binned now (``square``: the walk of :func:`_pair_counts`)."""
     n = m.particles.n
     cand, within = ti.field(ti.i32, n), ti.field(ti.i32, n)
-    _pair_counts(m.grid, m.particles, cand, within)
+    _pair_counts(m.grid, m.particles, cand, within, square)
     return cand.to_numpy(), within.to_numpy()
 
 

@@ -1,7 +1,15 @@
 """Run directories of earlier versions (tests/data/run_0.1.0: every record in fields.nc and
 tracks.nc, before the per-record files) still open, render and resume: a resume continues
-their files, bit for bit as a run of the whole length with this version, and a resume
-from their earlier checkpoint cuts their files back to it."""
+their files as a run of the whole length with this version, and a resume from their
+earlier checkpoint cuts their files back to it.
+
+What the earlier version wrote is kept byte for byte.  What this version computes is
+compared with the earlier one's numbers to 1e-12 of each variable's largest value, not bit
+for bit: issue 20's SPH density sums the same terms in the same order, but over runs of
+bins that start elsewhere, and LLVM's fast-math may split such a sum into partial sums
+differently (measured: at most 4e-15 relative in the particles' density after 100 steps
+of this case).  A restart of this version's own runs stays bit for bit
+(tests/output/test_restart.py)."""
 import shutil
 import subprocess
 import sys
@@ -30,9 +38,45 @@ def copy(tmp_path, name="old"):
     return run
 
 
-def values(path):
+def values(path, units=None):
+    """The file's arrays; with a dict ``units``, also each variable's units into it."""
     with xr.open_dataset(path, decode_times=False) as ds:
+        if units is not None:
+            units.update({k: ds[k].attrs.get("units", "") for k in ds.variables})
         return {k: ds[k].values for k in ds.variables}
+
+
+def close(a, b, scale=None, rtol=1e-12):
+    """Equal, or floats within ``rtol`` of ``scale`` (default: the larger array's largest
+    magnitude)."""
+    if a.dtype.kind != "f":
+        return np.array_equal(a, b)
+    if scale is None:
+        scale = max(float(np.nanmax(np.abs(a), initial=0.0)),
+                    float(np.nanmax(np.abs(b), initial=0.0)))
+    return a.shape == b.shape and bool(np.all((np.isnan(a) == np.isnan(b)) & (
+        np.isnan(a) | (np.abs(a - b) <= rtol * scale))))
+
+
+def compare(path_a, path_b) -> None:
+    """Every variable of two files: velocities (m s-1) against the file's largest speed
+    (the cross-wind component is round-off noise, 1e-6 of it, in this case), the solver's
+    residuals to 1e-6 (where an iterative solve stops moves with the last bits of its
+    start), the rest against their own largest magnitude."""
+    units = {}
+    a, b = values(path_a, units), values(path_b)
+    name = path_a.name
+    assert a.keys() == b.keys(), name
+    velocity = [k for k in a if units[k] == "m s-1"]
+    speed = max([float(np.nanmax(np.abs(a[k]), initial=0.0)) for k in velocity], default=0.0)
+    for k in a:
+        if k.startswith("solver_"):
+            ok = close(a[k], b[k], rtol=1e-6)
+        elif k in velocity:
+            ok = close(a[k], b[k], scale=speed)
+        else:
+            ok = close(a[k], b[k])
+        assert ok, (name, k)
 
 
 def test_an_earlier_run_opens_and_renders(tmp_path):
@@ -59,11 +103,12 @@ def test_an_earlier_run_resumes_as_one_run_of_this_version(tmp_path):
     r = cli("run", str(ROOT / "cases" / "ridging.toml"), "--out", str(straight), "--quiet",
             "--deterministic", *sets, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+    old = values(OLD / "fields.nc")
     for name in ("fields.nc", "tracks.nc", "particles.nc", "series_P.nc"):
-        a, b = values(run / name), values(straight / name)
-        assert a.keys() == b.keys(), name
-        for k in a:
-            assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), (name, k)
+        compare(run / name, straight / name)
+    resumed = values(run / "fields.nc")
+    for k in ("thickness", "u", "concentration"):     # the earlier records, as written
+        assert np.array_equal(resumed[k][:4], old[k], equal_nan=True), k
     with xr.open_dataset(run / "fields.nc", decode_times=False) as ds:
         assert ds.sizes["time"] == 7 and ds["time"].values[-1] == 1800.0   # (steps of 9 s)
         assert len(ds.attrs["history"].splitlines()) == 2      # the old line, then ours
@@ -73,12 +118,16 @@ def test_an_earlier_run_resumes_as_one_run_of_this_version(tmp_path):
 def test_an_earlier_run_resumed_from_its_first_checkpoint_is_cut_back(tmp_path):
     run = copy(tmp_path)
     old = values(run / "fields.nc")
+    shutil.copy(run / "fields.nc", tmp_path / "fields_old.nc")
     (run / "checkpoints" / "restart_000000100.nc").unlink()    # resume at t = 450 s
     r = cli("run", "--resume", str(run), "--quiet", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     new = values(run / "fields.nc")
+    t = old["time"]
+    kept = t <= 450.0                                  # up to the checkpoint: as written
     for k in ("time", "thickness", "u", "concentration"):
-        assert np.array_equal(old[k], new[k]), k
+        assert np.array_equal(old[k][kept], new[k][kept], equal_nan=True), k
+    compare(tmp_path / "fields_old.nc", run / "fields.nc")   # after it: this version's
 
 
 def test_a_damaged_record_stops_the_resume_with_one_line(tmp_path):

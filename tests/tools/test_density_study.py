@@ -1,7 +1,9 @@
 """The SPH density of issue 20 against the kernel it replaced (kept verbatim in
 tools/density_study.py): the same density and smoothing length, bit for bit on the cpu in
-f64 (the same terms in the same order), for particles in the interior and next to the
-walls (their mirrors); and the study's variants the same to 1e-12."""
+f64 as two kernels on their own (the same terms in the same order; fused into the
+transport kernel, LLVM may split the sums differently: ~1e-15), for particles in the
+interior and next to the walls (their mirrors); and the study's variants the same to
+1e-12."""
 import sys
 from pathlib import Path
 

@@ -125,8 +125,9 @@ def disc_sum(p: ti.template(), xq, yq, rc, inv_l2):
     The candidates are the bins of the square box around the disc, a run of particles
     per bin column (issue 20, ``tools/density_study.py``): trimming each column to the
     disc saves 4 candidates in 49 at two particles per cell, and its square root and
-    divisions per column cost more than they save.  The same terms in the same order:
-    the same bits as the trimmed walk."""
+    divisions per column cost more than they save.  The same terms in the same order as
+    the trimmed walk, but over runs that start elsewhere, which LLVM's fast-math may
+    split into partial sums differently: the same to ~1e-15 (4e-15 seen)."""
     rc2 = rc * rc
     s = 0.0
     i0 = ti.max(int(ti.floor((xq - rc) / p.bin_dx)), 0)
