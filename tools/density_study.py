@@ -53,6 +53,8 @@ from taichi_ice.core.kernels import sph  # noqa: E402
 from taichi_ice.core.kernels.funcs import exp_neg, x_scale  # noqa: E402
 from taichi_ice.core.model import Model  # noqa: E402
 
+import roofline  # noqa: E402  (tools/, on the path above)
+
 CUTOFF = sph.CUTOFF
 
 
@@ -160,18 +162,9 @@ def _disc_sum(p: ti.template(), xq, yq, rc, inv_l2, square: ti.template(),
     cnt = 0
     i0 = ti.max(int(ti.floor((xq - rc) / p.bin_dx)), 0)
     i1 = ti.min(int(ti.floor((xq + rc) / p.bin_dx)), p.nbx - 1)
-    j0s = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
-    j1s = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
     for i in range(i0, i1 + 1):
-        j0, j1 = j0s, j1s
-        if ti.static(not square):
-            gap = ti.max(0.0, ti.max(i * p.bin_dx - xq, xq - (i + 1) * p.bin_dx))
-            half = ti.sqrt(ti.max(rc2 - gap * gap, 0.0))
-            j0 = ti.max(int(ti.floor((yq - half) / p.bin_dy)), 0)
-            j1 = ti.min(int(ti.floor((yq + half) / p.bin_dy)), p.nby - 1)
-        if j1 >= j0:
-            a = p.cell_start[i * p.nby + j0]
-            b = p.cell_start[i * p.nby + j1 + 1]
+        a, b = roofline.column_run(p, xq, yq, rc, i, square)
+        if b > a:
             if ti.static(pair in ("compact", "all")):
                 while a < b:                       # runs longer than CAP: in pieces
                     e = ti.min(b, a + CAP)
@@ -299,7 +292,6 @@ def main() -> None:
             ti.sync()
             times[k].append(own if own is not None else time.perf_counter() - t0)
     ref_d, ref_l = (f.to_numpy() for f in outs["reference"])
-    import roofline
     counts = {}
     for sq in (False, True):
         cand, within = roofline.pair_counts(m, sq)

@@ -139,6 +139,25 @@ def machine_limits(fp: str, gpu: bool, mb: float = 256.0, repeat: int = 5) -> di
             "flops": flops / t_fma}
 
 
+@ti.func
+def column_run(p: ti.template(), xq, yq, rc, i, square: ti.template()):
+    """The particles [a, b) of bin column i that the density's walk visits around
+    (xq, yq): the bins of the square box, or (``square=False``) those the column's chord
+    of the disc of radius rc crosses (the walk before issue 20); a >= b: none."""
+    j0 = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
+    j1 = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
+    if ti.static(not square):
+        gap = ti.max(0.0, ti.max(i * p.bin_dx - xq, xq - (i + 1) * p.bin_dx))
+        half = ti.sqrt(ti.max(rc * rc - gap * gap, 0.0))
+        j0 = ti.max(int(ti.floor((yq - half) / p.bin_dy)), 0)
+        j1 = ti.min(int(ti.floor((yq + half) / p.bin_dy)), p.nby - 1)
+    a, b = 0, 0
+    if j1 >= j0:
+        a = p.cell_start[i * p.nby + j0]
+        b = p.cell_start[i * p.nby + j1 + 1]
+    return a, b
+
+
 @ti.kernel
 def _pair_counts(g: ti.template(), p: ti.template(), cand: ti.template(),
                  within: ti.template(), square: ti.template()):
@@ -158,21 +177,12 @@ def _pair_counts(g: ti.template(), p: ti.template(), cand: ti.template(),
                 i0 = ti.max(int(ti.floor((xq - rc) / p.bin_dx)), 0)
                 i1 = ti.min(int(ti.floor((xq + rc) / p.bin_dx)), p.nbx - 1)
                 for i in range(i0, i1 + 1):
-                    j0 = ti.max(int(ti.floor((yq - rc) / p.bin_dy)), 0)
-                    j1 = ti.min(int(ti.floor((yq + rc) / p.bin_dy)), p.nby - 1)
-                    if ti.static(not square):
-                        gap = ti.max(0.0, ti.max(i * p.bin_dx - xq, xq - (i + 1) * p.bin_dx))
-                        half = ti.sqrt(ti.max(rc2 - gap * gap, 0.0))
-                        j0 = ti.max(int(ti.floor((yq - half) / p.bin_dy)), 0)
-                        j1 = ti.min(int(ti.floor((yq + half) / p.bin_dy)), p.nby - 1)
-                    if j1 >= j0:
-                        a = p.cell_start[i * p.nby + j0]
-                        b = p.cell_start[i * p.nby + j1 + 1]
-                        nc += b - a
-                        for q in range(a, b):
-                            r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
-                            if r2 < rc2:
-                                nw += 1
+                    a, b = column_run(p, xq, yq, rc, i, square)
+                    nc += ti.max(b - a, 0)
+                    for q in range(a, b):
+                        r2 = (xq - p.sorted_x[q]) ** 2 + (yq - p.sorted_y[q]) ** 2
+                        if r2 < rc2:
+                            nw += 1
         cand[k] = nc
         within[k] = nw
 
