@@ -283,15 +283,6 @@ class Model:
         self.current.fill(self.grid, t)
         self.tide_forcing.fill(self.grid, t)
 
-    def set_uniform_forcing(self, wind_u: float, wind_v: float,
-                            current_u: float = 0.0, current_v: float = 0.0) -> None:
-        """Uniform wind and current (m/s, toward) at every velocity point."""
-        g = self.grid
-        g.wind_u.fill(wind_u)
-        g.wind_v.fill(wind_v)
-        g.current_u.fill(current_u)
-        g.current_v.fill(current_v)
-
     def step(self) -> None:
         """Advance the model by one time step dt: the forcing at mid-step, two
         half-steps, and every ``solver.reorder_interval`` steps the particle arrays put

@@ -6,9 +6,10 @@ model is built, and ``fill(grid, t)`` before each step, with t the middle of the
 from the case keys, the Hunke (2001) gyre -- is set in ``start``; a source whose field
 does not change has a ``fill`` that does nothing.
 
-The wind is a base (the case keys, a CSV series, a NetCDF file, or an analytic kernel:
-the Arctic's Beaufort high and cyclone, Hunke's box wind) times ``wind.scale`` plus
-``wind.perturbation`` (a CSV series).  The sources launch their Taichi kernels through
+The wind is a base -- steady (the case keys), a series (CSV) or a field (a NetCDF file,
+or an analytic kernel: the Arctic's Beaufort high and cyclone, Hunke's box wind) -- times
+``wind.scale`` plus ``wind.perturbation`` (a CSV series); each kind of base applies the
+scale and the perturbation in its own way, with as few launches as it can.  The sources launch their Taichi kernels through
 the model's ``launch``, so that the model's launch count (kept in checkpoints) includes
 them; NumPy copies into fields are not launches.
 """
@@ -57,39 +58,68 @@ def _direct(kernel, *args) -> None:
     kernel(*args)
 
 
-class Wind:
-    """``base`` (see :func:`make_wind`) x ``scale`` + ``perturbation`` (a series with
-    ``at(t) -> (du, dv)``, or None).
+class SteadyWind:
+    """The case keys' wind: one vector (already times ``wind.scale``), set at the start
+    and set again only when a perturbation varies it."""
 
-    Where the base is one vector (the case keys, a CSV series) the wind is set whole, one
-    launch; the case keys' vector, already scaled, is set at the start and re-set only
-    when a perturbation varies it.  Where a kernel or a file fills the field, the scale
-    and the perturbation are applied to it in place, and only when they change anything.
-    """
+    def __init__(self, u: float, v: float):
+        self.u, self.v = u, v
+
+    def start(self, g) -> None:
+        g.wind_u.fill(self.u)
+        g.wind_v.fill(self.v)
+
+    def apply(self, g, t, scale, du, dv, perturbed, launch) -> None:
+        if perturbed:
+            launch(uniform_wind, g, self.u + du, self.v + dv)
+
+
+class SeriesWind:
+    """A wind series (``at(t) -> (u, v)``, forcing/series.py): one vector, the whole
+    wind set at each step, scaled and shifted on the way (one launch)."""
+
+    def __init__(self, series):
+        self.series = series
+
+    def start(self, g) -> None:
+        pass
+
+    def apply(self, g, t, scale, du, dv, perturbed, launch) -> None:
+        wu, wv = self.series.at(t)
+        launch(uniform_wind, g, scale * wu + du, scale * wv + dv)
+
+
+class FieldWind:
+    """A wind field that ``source.fill(g, t)`` writes (a kernel or a file), then scaled
+    and shifted in place, only where that changes it."""
+
+    def __init__(self, source):
+        self.source = source
+
+    def start(self, g) -> None:
+        pass
+
+    def apply(self, g, t, scale, du, dv, perturbed, launch) -> None:
+        self.source.fill(g, t)
+        if scale != 1.0 or du != 0.0 or dv != 0.0:
+            launch(scale_add_wind, g, scale, du, dv)
+
+
+class Wind:
+    """``base`` (a :class:`SteadyWind`, :class:`SeriesWind` or :class:`FieldWind`) x
+    ``scale`` + ``perturbation`` (a series with ``at(t) -> (du, dv)``, or None)."""
 
     def __init__(self, base, scale: float = 1.0, perturbation=None, launch=_direct):
         self.base, self.scale, self.perturbation = base, scale, perturbation
         self.launch = launch
 
     def start(self, g) -> None:
-        if isinstance(self.base, tuple):
-            g.wind_u.fill(self.base[0])
-            g.wind_v.fill(self.base[1])
+        self.base.start(g)
 
     def fill(self, g, t: float) -> None:
-        s, base = self.scale, self.base
-        du, dv = self.perturbation.at(t) if self.perturbation is not None else (0, 0)
-        if isinstance(base, tuple):                       # the case keys, scaled
-            if self.perturbation is not None:
-                self.launch(uniform_wind, g, base[0] + du, base[1] + dv)
-            return
-        if not hasattr(base, "fill"):                     # a CSV series: one vector
-            wu, wv = base.at(t)
-            self.launch(uniform_wind, g, s * wu + du, s * wv + dv)
-            return
-        base.fill(g, t)                                   # a kernel or a file
-        if s != 1.0 or du != 0.0 or dv != 0.0:
-            self.launch(scale_add_wind, g, s, du, dv)
+        pert = self.perturbation
+        du, dv = pert.at(t) if pert is not None else (0, 0)
+        self.base.apply(g, t, self.scale, du, dv, pert is not None, self.launch)
 
 
 class KernelWind:
@@ -184,15 +214,16 @@ def make_wind(cfg: dict, start, face_positions, domain, launch=_direct) -> Wind:
     scale = w["scale"]
     if w["kind"] == "arctic":
         from ..domain.arctic import wind_from_config
-        base = CycloneWind(wind_from_config(cfg), launch)
+        base = FieldWind(CycloneWind(wind_from_config(cfg), launch))
     elif w["kind"] == "hunke2001":
-        base = KernelWind(idealized.hunke_wind, launch)
+        base = FieldWind(KernelWind(idealized.hunke_wind, launch))
     elif w["file"] and w["file"].lower().endswith((".csv", ".txt")):
-        base = read_wind_csv(w["file"], "wind.file", start, duration)
+        base = SeriesWind(read_wind_csv(w["file"], "wind.file", start, duration))
     elif w["file"]:
-        base = GriddedField(_gridded(cfg, "wind", start, face_positions, domain), "wind")
+        base = FieldWind(GriddedField(_gridded(cfg, "wind", start, face_positions, domain),
+                                      "wind"))
     else:
-        base = wind_vector(w["speed"] * scale, w["direction"])
+        base = SteadyWind(*wind_vector(w["speed"] * scale, w["direction"]))
     pert = None
     if w["perturbation"]:
         pert = read_wind_csv(w["perturbation"], "wind.perturbation", start, duration)

@@ -43,13 +43,15 @@ def test_vectors_point_where_the_conventions_say(arch):
 
 def test_steady_wind_is_set_once_and_a_perturbation_rides_on_it(arch, fp_tol):
     g, launch = _grid(), Counter()
-    w = sources.Wind((3.0, -4.0), 2.0, None, launch)     # the case keys' vector, scaled
+    # the case keys' vector, scaled
+    w = sources.Wind(sources.SteadyWind(3.0, -4.0), 2.0, None, launch)
     w.start(g)
     for t in (0.0, 100.0, 500.0):
         w.fill(g, t)
     assert launch.n == 0
     assert np.all(g.wind_u.to_numpy() == 3.0) and np.all(g.wind_v.to_numpy() == -4.0)
-    p = sources.Wind((3.0, -4.0), 2.0, Series(1.0, 0.01, 0.0, -0.02), launch)
+    p = sources.Wind(sources.SteadyWind(3.0, -4.0), 2.0, Series(1.0, 0.01, 0.0, -0.02),
+                     launch)
     p.start(g)
     for t in (0.0, 100.0, 500.0):            # never accumulates: base + perturbation(t)
         p.fill(g, t)
@@ -60,7 +62,8 @@ def test_steady_wind_is_set_once_and_a_perturbation_rides_on_it(arch, fp_tol):
 
 def test_series_wind_is_scaled_and_perturbed_each_step(arch, fp_tol):
     g, launch = _grid(), Counter()
-    w = sources.Wind(Series(5.0, 0.1, -1.0, 0.0), 0.5, Series(0.0, 0.0, 2.0, 0.001), launch)
+    w = sources.Wind(sources.SeriesWind(Series(5.0, 0.1, -1.0, 0.0)), 0.5,
+                     Series(0.0, 0.0, 2.0, 0.001), launch)
     w.start(g)
     w.fill(g, 200.0)
     np.testing.assert_allclose(g.wind_u.to_numpy(), 0.5 * (5.0 + 20.0), rtol=fp_tol)
@@ -75,12 +78,13 @@ def test_kernel_wind_is_scaled_in_place_only_when_that_changes_it(arch, fp_tol):
     x = np.arange(6)[:, None] * 1000.0 / 5000.0
     y = (np.arange(4)[None, :] + 0.5) * 2000.0 / 8000.0
     hunke_u = 5.0 + s * np.sin(2 * np.pi * x) * np.sin(np.pi * y)
-    plain = sources.Wind(sources.KernelWind(idealized.hunke_wind, launch), 1.0, None, launch)
+    plain = sources.Wind(sources.FieldWind(sources.KernelWind(idealized.hunke_wind, launch)),
+                         1.0, None, launch)
     plain.fill(g, t)
     np.testing.assert_allclose(g.wind_u.to_numpy(), hunke_u, rtol=fp_tol)
     assert launch.n == 1                      # no scale-and-add for the identity
-    scaled = sources.Wind(sources.KernelWind(idealized.hunke_wind, launch), 0.25,
-                          Series(-1.0, 0.0, 0.0, 0.0), launch)
+    scaled = sources.Wind(sources.FieldWind(sources.KernelWind(idealized.hunke_wind, launch)),
+                          0.25, Series(-1.0, 0.0, 0.0, 0.0), launch)
     scaled.fill(g, t)
     np.testing.assert_allclose(g.wind_u.to_numpy(), 0.25 * hunke_u - 1.0, rtol=fp_tol,
                                atol=fp_tol)
