@@ -104,8 +104,18 @@ class BasinDomain(Domain):
 
 
 class _Geographic(Domain):
+    """A domain with a geography, built from the case unless one is given."""
+
     geographic = True
     idealised = False
+
+    def __init__(self, cfg: dict, geography=None):
+        super().__init__(cfg, geography if geography is not None
+                         else self.build_geography(cfg))
+
+    @staticmethod
+    def build_geography(cfg: dict):
+        raise NotImplementedError
 
     def axis_attrs(self, name: str, a: dict) -> None:
         a["bounds"] = f"{name}_bnds"
@@ -122,11 +132,10 @@ class LonLatDomain(_Geographic):
     plane_maps = False
     lonlat_maps = True
 
-    def __init__(self, cfg: dict, geography=None):
-        if geography is None:
-            from .lonlat import LonLatGeography
-            geography = LonLatGeography(cfg)
-        super().__init__(cfg, geography)
+    @staticmethod
+    def build_geography(cfg: dict):
+        from .lonlat import LonLatGeography
+        return LonLatGeography(cfg)
 
     def initial_ice(self, mask, shape: tuple):
         _, h, n = super().initial_ice(None, shape)
@@ -170,11 +179,10 @@ class ArcticDomain(_Geographic):
     lonlat_2d = True
     gridded_forcing = False
 
-    def __init__(self, cfg: dict, geography=None):
-        if geography is None:
-            from .arctic import Geography
-            geography = Geography(cfg)
-        super().__init__(cfg, geography)
+    @staticmethod
+    def build_geography(cfg: dict):
+        from .arctic import Geography
+        return Geography(cfg)
 
     def initial_ice(self, mask, shape: tuple):
         geo = self.geography
