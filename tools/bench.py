@@ -149,7 +149,6 @@ def roofline_run(args) -> dict:
     timed on its own (median of ``--steps`` rounds of both sweep orders; the drift by a
     zero step, so that every round sees the same particles), its bytes and flops, and
     this machine's limits measured after it in the same process."""
-    import platform
     import roofline as rl
     state = backend.init(args.arch, args.fp, threads=args.threads)
     m = Model(basin(args.particles, args.per_cell, args.p2g, method=args.method))
@@ -177,20 +176,7 @@ def roofline_run(args) -> dict:
     counts, sph_counts = rl.work(m, state["fp"])
     limits = rl.machine_limits(state["fp"], m.grid.gpu, mb=args.stream_mib)
     g = m.grid
-    machine = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            machine = next(line.split(":", 1)[1].strip() for line in f
-                           if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    if g.gpu:
-        try:
-            machine = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
-                                     capture_output=True, text=True, timeout=30
-                                     ).stdout.strip().splitlines()[0]
-        except (OSError, IndexError, subprocess.SubprocessError):
-            machine = state["arch"]
+    machine = rl.machine_name(g.gpu, state["arch"])
     return {"particles": m.particles.n, "grid": [g.ny, g.nx], "arch": state["arch"],
             "fp": state["fp"], "threads": args.threads or os.cpu_count(), "machine": machine,
             "p2g_mode": g.p2g_mode, "limits": limits, "sph": sph_counts,

@@ -88,15 +88,38 @@ def _best(fn, repeat: int) -> float:
     return best
 
 
-def simd_lanes(size: int) -> int:
-    """Lanes of ``size``-byte floats in this CPU's widest vector unit (1 if unknown)."""
+def _cpuinfo(field: str) -> str | None:
+    """The first ``field`` of /proc/cpuinfo (None where there is none)."""
     try:
         with open("/proc/cpuinfo") as f:
-            flags = next(line for line in f if line.startswith("flags")).split()
+            return next(line.split(":", 1)[1].strip() for line in f
+                        if line.split(":", 1)[0].strip() == field)
     except (OSError, StopIteration):
+        return None
+
+
+def simd_lanes(size: int) -> int:
+    """Lanes of ``size``-byte floats in this CPU's widest vector unit (1 if unknown)."""
+    flags = _cpuinfo("flags")
+    if flags is None:
         return 1
+    flags = flags.split()
     bits = 512 if "avx512f" in flags else 256 if "avx" in flags else 128
     return bits // (8 * size)
+
+
+def machine_name(gpu: bool, arch: str) -> str:
+    """The GPU's name (nvidia-smi) or the CPU's model name, for the table's heading."""
+    import platform
+    import subprocess
+    if gpu:
+        try:
+            return subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
+                                  capture_output=True, text=True, timeout=30
+                                  ).stdout.strip().splitlines()[0]
+        except (OSError, IndexError, subprocess.SubprocessError):
+            return arch
+    return _cpuinfo("model name") or platform.processor() or platform.machine()
 
 
 def machine_limits(fp: str, gpu: bool, mb: float = 256.0, repeat: int = 5) -> dict:
