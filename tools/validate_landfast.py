@@ -64,6 +64,7 @@ def seabed_0d(quick: bool, out: Path, res: dict, figs: dict) -> None:
     g.thickness.from_numpy(h)
     g.concentration.from_numpy(n)
     g.enable_seabed(d)
+    g.rx = g.ry = 0                # a footprint of the face's two cells: CICE's rule
     seabed.factors(g, phys)
     tu = g.seabed_u.to_numpy()[1:-1]
     ref = stress_factor(np.maximum(h[1:], h[:-1]), np.maximum(n[1:], n[:-1]),
@@ -241,7 +242,7 @@ def _shoal_figure(path: Path, rows: dict) -> str:
         ax.semilogy(x, np.maximum(np.abs(u), 1e-7), marker="o", ms=3, label=f"{wind:g} m/s")
     ax.axvline(XG / 1000.0, color="k", ls="--", lw=0.8)
     ax.axhline(1e-4, color="grey", ls=":", lw=0.8)
-    ax.set_xlabel("x (km): 3.5 m of water west of the dashed line, 40 m east")
+    ax.set_xlabel("x (km): 1.5 m of water west of the dashed line, 40 m east")
     ax.set_ylabel("|u| (m/s), row mean")
     ax.set_title("Shoal basin after 1 h of offshore wind (seabed stress on)")
     ax.legend(fontsize=8)

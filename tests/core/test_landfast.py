@@ -59,10 +59,41 @@ def shoal_case(tmp_path, wind, method="picard", **physics):
 
 
 # -- the stress factor, face by face ---------------------------------------------------
-def test_seabed_stress_factor_against_its_formula(arch):
-    """T_b of every face from the cells' h, N and depth: the larger h and N of the two
-    cells and the smaller depth (CICE's grid_neighbor_max/min), zero where h < h_c, where
-    the water is seabed_max_depth deep or more, and on the walls."""
+def _fold(k, m):
+    return -1 - k if k < 0 else (2 * m - 1 - k if k >= m else k)
+
+
+def face_factors(h, n, depth, r):
+    """T_b of the x- and y-faces (numpy, loop by loop): the largest h and N of the face's
+    G2P footprint (2r + 2 cells along its normal, 2r + 1 across, folded at the walls) and
+    the smaller depth of its two cells."""
+    nx, ny = h.shape
+    hi, ni = h, n
+    tu, tv = np.zeros((nx + 1, ny)), np.zeros((nx, ny + 1))
+    for i in range(1, nx):
+        for j in range(ny):
+            cells = [(_fold(i - r - 1 + a, nx), _fold(j - r + b, ny))
+                     for a in range(2 * r + 2) for b in range(2 * r + 1)]
+            tu[i, j] = stress_factor(
+                max(hi[q] for q in cells), max(ni[q] for q in cells),
+                min(depth[i - 1, j], depth[i, j]))
+    for i in range(nx):
+        for j in range(1, ny):
+            cells = [(_fold(i - r + a, nx), _fold(j - r - 1 + b, ny))
+                     for a in range(2 * r + 1) for b in range(2 * r + 2)]
+            tv[i, j] = stress_factor(
+                max(hi[q] for q in cells), max(ni[q] for q in cells),
+                min(depth[i, j - 1], depth[i, j]))
+    return tu, tv
+
+
+@pytest.mark.parametrize("r", [0, 1, 2])
+def test_seabed_stress_factor_against_its_formula(arch, r):
+    """T_b of every face: the formula with the larger h and N of the cells whose
+    particles sample the face (its G2P footprint; CICE's grid_neighbor_max takes the two
+    cells beside it) and the smaller depth of its two cells (grid_neighbor_min), zero
+    where h < h_c, where the water is seabed_max_depth deep or more, and on the walls.
+    With a footprint of the two cells (r = 0) the rule is CICE's."""
     from taichi_ice.core.grid import Grid
     from taichi_ice.core.kernels import seabed
     from taichi_ice.core.model import Physics
@@ -70,29 +101,33 @@ def test_seabed_stress_factor_against_its_formula(arch):
     assert (phys.seabed_k1, phys.seabed_k2, phys.seabed_alpha, phys.seabed_u0,
             phys.seabed_max_depth) == (K1, K2, ALPHA, U0, MAX_DEPTH)
     rng = np.random.default_rng(21)
-    nx, ny = 6, 5
+    nx, ny = 11, 9
     g = Grid(nx, ny, 1000.0, 1000.0)
-    h = rng.uniform(0.0, 3.0, (nx, ny))
+    g.rx = g.ry = r
+    h = rng.uniform(0.0, 3.0, (nx, ny)) ** 2 / 3.0   # many thin cells, a few thick
     n = rng.uniform(0.7, 1.0, (nx, ny))
     depth = rng.uniform(2.0, 40.0, (nx, ny))
-    h[2, 2], n[2, 2], depth[2, 2] = 0.3, 1.0, 7.5       # h_c = 1 m > h: none
-    depth[4:, :] = 30.0                                  # at the threshold: none
+    depth[8:, :] = 30.0                                  # at the threshold: none
     g.thickness.from_numpy(h)
     g.concentration.from_numpy(n)
     g.enable_seabed(depth)
     seabed.factors(g, phys)
     tu, tv = g.seabed_u.to_numpy(), g.seabed_v.to_numpy()
-    ref_u = np.zeros((nx + 1, ny))
-    ref_u[1:-1] = stress_factor(np.maximum(h[1:], h[:-1]), np.maximum(n[1:], n[:-1]),
-                                np.minimum(depth[1:], depth[:-1]))
-    ref_v = np.zeros((nx, ny + 1))
-    ref_v[:, 1:-1] = stress_factor(np.maximum(h[:, 1:], h[:, :-1]),
-                                   np.maximum(n[:, 1:], n[:, :-1]),
-                                   np.minimum(depth[:, 1:], depth[:, :-1]))
-    np.testing.assert_allclose(tu, ref_u, rtol=1e-5, atol=1e-12)
-    np.testing.assert_allclose(tv, ref_v, rtol=1e-5, atol=1e-12)
+    ref_u, ref_v = face_factors(h, n, depth, r)
+    # f32 (vulkan): h - N h_w / k1 cancels near h_c, an ulp of 3 m times k2 = 5e-6 N/m2
+    atol = 1e-12 if tu.dtype == np.float64 else 5e-6
+    np.testing.assert_allclose(tu, ref_u, rtol=1e-5, atol=atol)
+    np.testing.assert_allclose(tv, ref_v, rtol=1e-5, atol=atol)
     assert (tu > 0).sum() > 5 and (tu == 0)[1:-1].sum() > 5     # both kinds of face
-    assert tu[5, :].max() == 0.0 and tv[4:, :].max() == 0.0      # between 30 m cells
+    assert tu[[0, nx]].max() == 0.0 and tv[:, [0, ny]].max() == 0.0     # walls
+    assert tu[9, :].max() == 0.0 and tv[8:, :].max() == 0.0      # between 30 m cells
+    # CICE's two cells: the footprint of r = 0, and less than a wider one's somewhere
+    two = stress_factor(np.maximum(h[1:], h[:-1]), np.maximum(n[1:], n[:-1]),
+                        np.minimum(depth[1:], depth[:-1]))
+    if r == 0:
+        np.testing.assert_allclose(tu[1:-1], two, rtol=1e-5, atol=atol)
+    else:
+        assert (tu[1:-1] > two * (1 + 1e-3) + 1e-9).sum() > 3
     # one point worked by hand: h = 2, N = 0.9, h_w = 5: 15 (2 - 0.6) e^-2 = 2.842 N/m2
     assert abs(stress_factor(2.0, 0.9, 5.0) - 21.0 * math.exp(-2.0)) < 1e-12
 
