@@ -28,13 +28,21 @@ BOUNDS = {
     "seabed_0d.creep_relative_error": (0.0, 0.05),
     "shoal.10.shoal_speed_max": (0.0, 1e-4),
     "shoal.10.deep_over_free_drift": (0.95, 1.05),
-    "shoal.10.fast_extent_km": (4.0, 8.0),
+    "shoal.10.fast_extent_km": (7.0, 8.0),
     "shoal.14.shoal_speed_max": (0.0, 1e-4),
+    "shoal.14.fast_extent_km": (7.0, 8.0),
+    "shoal_persist.14.fast_extent_km": (6.0, 8.0),
+    "shoal_persist.14.shoal_speed_max": (0.0, 1e-4),
+    "shoal_persist.10.fast_extent_km": (8.0, 8.0),
+    "shoal_persist.10.shoal_speed_max": (0.0, 1e-4),
     "shoal.24.shoal_speed_min": (0.2, math.inf),
     "shoal.30.shoal_speed_min": (0.3, math.inf),
     "bohai_landfast.x5.off.fast_area_shallow_km2": (0.0, 0.0),
     "bohai_landfast.x5.off.fast_area_deep_km2": (0.0, 0.0),
+    "bohai_landfast.x5.on.fast_area_deep_km2": (0.0, 0.0),
+    "bohai_landfast.x5.on.fast_area_shallow_km2": (1.0, math.inf),
 }
+PERSIST = {14.0: (12.0, 48.0), 10.0: (None, 48.0)}   # wind: hours (quick, full)
 
 
 def stress_factor(h, n, hw):
@@ -110,14 +118,25 @@ def _shoal_case(out: Path, wind: float, depth_x, hours: float = 1.0):
         "solver": {"method": "picard", "tolerance": 1e-6}})
 
 
-def _model(cfg):
+def _model(cfg, every=None, call=None):
+    """The case's model after its duration; ``call(model)`` every ``every`` steps."""
     from taichi_ice import backend
     from taichi_ice.core.model import Model
     backend.restart()
     m = Model(cfg)
-    for _ in range(round(cfg["time"]["duration"] / cfg["time"]["dt"])):
+    for k in range(round(cfg["time"]["duration"] / cfg["time"]["dt"])):
         m.step()
+        if every and (k + 1) % every == 0:
+            call(m)
     return m
+
+
+def _extent(m) -> float:
+    """The fast ice's extent (km): the coast to the last x-face of row 0 that moves at
+    most 1e-4 m/s before the first that moves faster."""
+    u = m.grid.u.to_numpy()
+    moving = np.flatnonzero(np.abs(u[1:, 0]) > 1e-4)
+    return float(moving[0] if len(moving) else len(u) - 1) * DX / 1000.0
 
 
 def _uniform_creep(out: Path, wind: float) -> tuple[float, float]:
@@ -134,7 +153,7 @@ def shoal(quick: bool, out: Path, res: dict, figs: dict) -> None:
     distance from the coast to the last x-face of row 0 that moves at most 1e-4 m/s
     before the first that moves faster (the edge retreats, docs/landfast.md)."""
     from taichi_ice.core.analytic import free_drift
-    winds = (10.0, 24.0) if quick else (10.0, 14.0, 24.0, 30.0)
+    winds = (10.0, 14.0, 24.0) if quick else (10.0, 14.0, 24.0, 30.0)
     rows = {}
     for wind in winds:
         cfg = _shoal_case(out, wind, lambda x: np.where(x < XG, H_SHOAL, H_DEEP))
@@ -144,8 +163,7 @@ def shoal(quick: bool, out: Path, res: dict, figs: dict) -> None:
         deep = p["x"] > XG + 2000.0
         ue, _ = free_drift(cfg)
         shoal_u = np.abs(u[2:6])
-        moving = np.flatnonzero(np.abs(u[1:, 0]) > 1e-4)     # the first moving face
-        extent = float(moving[0] if len(moving) else len(u) - 1) * DX / 1000.0
+        extent = _extent(m)
         key = f"shoal.{wind:g}"
         res[key] = {"wind_stress": 1.29 * 0.0015 * wind * wind,
                     "stress_factor": float(tb[2:6].mean()),
@@ -155,7 +173,29 @@ def shoal(quick: bool, out: Path, res: dict, figs: dict) -> None:
                     "deep_over_free_drift": float(np.mean(p["u"][deep]) / ue),
                     "unconverged": int(m.solver_stats["unconverged"])}
         rows[wind] = m.grid.cell_velocity()[0].mean(axis=1)
-    figs["shoal"] = _shoal_figure(out / "landfast_shoal.png", rows)
+    series = {}
+    for wind, hours in PERSIST.items():
+        hours = hours[0] if quick else hours[1]
+        if hours:
+            series[wind] = _persist(out, wind, hours, res)
+    figs["shoal"] = _shoal_figure(out / "landfast_shoal.png", rows, series)
+
+
+def _persist(out: Path, wind: float, hours: float, res: dict) -> list:
+    """The shoal basin for ``hours`` under ``wind``: the fast ice's extent each hour.  The
+    grounding line's flaw lead opens over the G2P footprint (the particles there see the
+    floe's faces) and the fast ice behind it must stay (kernels/seabed.py)."""
+    cfg = _shoal_case(out, wind, lambda x: np.where(x < XG, H_SHOAL, H_DEEP), hours)
+    per_hour = round(3600.0 / cfg["time"]["dt"])
+    track = [(0.0, XG / 1000.0)]
+    m = _model(cfg, per_hour, lambda m: track.append((len(track), _extent(m))))
+    u = m.grid.u.to_numpy()
+    res[f"shoal_persist.{wind:g}"] = {
+        "hours": hours, "wind_stress": 1.29 * 0.0015 * wind * wind,
+        "fast_extent_km": _extent(m), "shoal_speed_max": float(np.abs(u[2:6]).max()),
+        "min_extent_km": min(e for _, e in track),
+        "unconverged": int(m.solver_stats["unconverged"])}
+    return track
 
 
 def _bohai_files(out: Path, factor: float) -> Path:
@@ -234,9 +274,9 @@ def _plt():
     return plt
 
 
-def _shoal_figure(path: Path, rows: dict) -> str:
+def _shoal_figure(path: Path, rows: dict, series: dict) -> str:
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 3.6), width_ratios=(3, 2))
     x = (np.arange(len(next(iter(rows.values())))) + 0.5) * DX / 1000.0
     for wind, u in rows.items():
         ax.semilogy(x, np.maximum(np.abs(u), 1e-7), marker="o", ms=3, label=f"{wind:g} m/s")
@@ -244,8 +284,16 @@ def _shoal_figure(path: Path, rows: dict) -> str:
     ax.axhline(1e-4, color="grey", ls=":", lw=0.8)
     ax.set_xlabel("x (km): 1.5 m of water west of the dashed line, 40 m east")
     ax.set_ylabel("|u| (m/s), row mean")
-    ax.set_title("Shoal basin after 1 h of offshore wind (seabed stress on)")
+    ax.set_title("Shoal basin after 1 h of offshore wind (seabed stress on)", fontsize=10)
     ax.legend(fontsize=8)
+    for wind, track in series.items():
+        t, e = zip(*track)
+        bx.plot(t, e, marker=".", label=f"{wind:g} m/s")
+    bx.set_ylim(0, XG / 1000.0 + 0.5)
+    bx.set_xlabel("hours")
+    bx.set_ylabel("fast ice from the coast (km)")
+    bx.set_title("Does it stay fast? (grounding line 8 km)", fontsize=10)
+    bx.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -257,14 +305,19 @@ def _bohai_figure(path: Path, maps: dict) -> str:
     fig, axes = plt.subplots(1, len(maps), figsize=(4.2 * len(maps), 3.6), squeeze=False)
     for ax, ((name, on), (ds, fast)) in zip(axes[0], maps.items()):
         lon, lat = ds["lon"].values, ds["lat"].values
+        land = ds["land_mask"].values > 0
         ax.pcolormesh(lon, lat, ds["concentration"].isel(time=-1).values, cmap="Blues",
                       vmin=0, vmax=1, shading="auto")
-        ax.contour(lon, lat, ds["depth"].values, levels=[SHALLOW], colors="k", linewidths=0.6)
+        ax.pcolormesh(lon, lat, np.ma.masked_where(~land, land), cmap="Greys", vmin=0,
+                      vmax=2, shading="auto")
+        ax.contour(lon, lat, np.where(land, np.nan, ds["depth"].values), levels=[SHALLOW],
+                   colors="k", linewidths=0.6)
         ax.contourf(lon, lat, fast.astype(float), levels=[0.5, 1.5], colors=["red"], alpha=0.6)
         ax.set_xlim(119.5, 122.5)
         ax.set_ylim(39.0, 41.0)
         ax.set_title(f"{name} ice, seabed stress {'on' if on else 'off'}", fontsize=9)
-    fig.suptitle("Liaodong Bay at 72 h: landfast ice (red), 10 m isobath (black)", fontsize=10)
+    fig.suptitle("Liaodong Bay at 72 h: ice concentration (blue), landfast ice (red), "
+                 "10 m isobath (black), land (grey)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -285,6 +338,7 @@ def report(flat: dict, g) -> list[str]:
                   f"{g('seabed_0d.creep_model')} m/s against u0 tau / (T_b - tau) = "
                   f"{g('seabed_0d.creep_analytic')} m/s.", ""]
     winds = sorted({float(k.split(".")[1]) for k in flat if k.startswith("shoal.")})
+    kept = sorted({float(k.split(".")[1]) for k in flat if k.startswith("shoal_persist.")})
     if winds:
         lines += ["Shoal basin, 1 h (1.5 m of water west of x = 8 km, 40 m east; 0.25 m "
                   "compact ice west of 16 km): the shoal's interior speed (x = 2-5 km), the "
@@ -298,6 +352,17 @@ def report(flat: dict, g) -> list[str]:
             lines.append(f"| {w:g} | {g(p + 'wind_stress')} | {g(p + 'stress_factor')} | "
                          f"{g(p + 'shoal_speed_max')} | {g(p + 'shoal_speed_min')} | "
                          f"{g(p + 'fast_extent_km')} | {g(p + 'deep_over_free_drift')} |")
+        if kept:
+            lines += ["", "Kept under the wind: the fast ice's extent (of the 8 km shoal) "
+                      "at the end and its least on the hour.", "",
+                      "| wind (m/s) | tau_a (N/m2) | hours | extent at the end (km) | "
+                      "least (km) | shoal's fastest, x = 2-5 km (m/s) |",
+                      "|---|---|---|---|---|---|"]
+            for w in kept:
+                p = f"shoal_persist.{w:g}."
+                lines.append(f"| {w:g} | {g(p + 'wind_stress')} | {g(p + 'hours')} | "
+                             f"{g(p + 'fast_extent_km')} | {g(p + 'min_extent_km')} | "
+                             f"{g(p + 'shoal_speed_max')} |")
         lines += ["", "![shoal](landfast_shoal.png)", ""]
     rows = sorted({k.split(".")[1] for k in flat if k.startswith("bohai_landfast.")})
     if rows:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from taichi_ice import backend
 from taichi_ice.config import ConfigError, load_case
 from taichi_ice.core.analytic import free_drift
 from taichi_ice.domain.base import make_domain
@@ -47,6 +48,10 @@ def write_shoal(tmp_path, depth=None):
 def shoal_case(tmp_path, wind, method="picard", **physics):
     bathy, ice = write_shoal(tmp_path)
     solver = {"method": method, "tolerance": 1e-6}
+    if backend.current().get("fp") == "f32":
+        # vulkan: 1e-6 of the start's residual is a few ulps of the floe's 0.2 m/s, which
+        # f32 misses now and then; 1e-7 m/s is 0.6 % of the creep speed tested
+        solver["residual_floor"] = 1e-7
     if method in ("mevp", "aevp"):
         solver.update(tolerance=1e-4, evp_iterations=3000)
     return load_case({
@@ -191,15 +196,16 @@ def _run(cfg, steps):
 
 def _shoal_speeds(m):
     """(U on the shoal's inner x-faces, x = 1 and 2 km: m/s; T_b there: N/m2; the largest
-    |U| on the shoal's faces up to 4 km, 2 km from the grounding line; the mean particle u
-    east of the grounding line's erosion, x > 8 km: m/s; the unconverged solves).  (The
-    shoal's edge erodes: its ice spreads into the opening under its own pressure, thins,
-    and its T_b falls, cell by cell; the creep is measured away from it.)"""
+    |U| on the shoal's faces up to 5 km, 1 km from the grounding line; the mean particle u
+    east of the flaw lead, x > 8 km: m/s; the unconverged solves).  (The flaw lead opens
+    over the grounding line's G2P footprint, where the last shoal particles see the
+    floe's faces; the creep is measured away from it.)"""
     u, tb = m.grid.u.to_numpy(), m.grid.seabed_u.to_numpy()
     p = m.particles.to_numpy()
     deep = p["x"] > XG + 2000.0
-    return (u[1:3], tb[1:3], float(np.abs(u[1:5]).max()), float(np.mean(p["u"][deep])),
-            int(m.solver_stats["unconverged"]))
+    last = round(XG / DX) - 1
+    return (u[1:3], tb[1:3], float(np.abs(u[1:last + 1]).max()),
+            float(np.mean(p["u"][deep])), int(m.solver_stats["unconverged"]))
 
 
 def _holds(tmp_path, steps=10):
@@ -241,6 +247,25 @@ def test_shoal_holds_under_an_offshore_wind_and_breaks_under_a_stronger_one(cpu_
                  if 0.0 < r.real < 30.0) for t in tb.ravel()]
     assert u.min() > 0.5 * min(slide) and u.max() < free_drift(load_case(
         {"wind": {"speed": 30.0}}))[0]
+
+
+@pytest.mark.slow
+def test_fast_ice_stays_fast_for_half_a_day(cpu_arch, tmp_path):
+    """Under 14 m/s (tau_a = 0.38 N/m2, half of T_b) for 12 h: the flaw lead opens at the
+    grounding line and the fast ice behind it stays.  With the two cells' h and N of
+    CICE's rule in place of the G2P footprint's (kernels/seabed.py) all of the shoal came
+    loose within 2 h.  Every row: the faces up to 1 km from the grounding line at most
+    1e-4 m/s, the creep speed of the holding test's formula within 10 % at x = 1-2 km."""
+    cfg = shoal_case(tmp_path, 14.0)
+    m = _run(cfg, 360)
+    u = m.grid.u.to_numpy()
+    last = round(XG / DX) - 1
+    assert np.abs(u[1:last + 1]).max() <= 1e-4
+    ph = cfg["physics"]
+    tau = ph["rho_air"] * ph["drag_air"] * 14.0 ** 2
+    tb = m.grid.seabed_u.to_numpy()[1:3]
+    np.testing.assert_allclose(u[1:3], U0 * tau / (tb - tau), rtol=0.1)
+    assert int(m.solver_stats["unconverged"]) == 0
 
 
 @pytest.mark.slow
