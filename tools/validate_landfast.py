@@ -300,6 +300,11 @@ def _shoal_figure(path: Path, rows: dict, series: dict) -> str:
     return path.name
 
 
+def _red():
+    from matplotlib.colors import ListedColormap
+    return ListedColormap(["red"])
+
+
 def _bohai_figure(path: Path, maps: dict) -> str:
     plt = _plt()
     fig, axes = plt.subplots(1, len(maps), figsize=(4.2 * len(maps), 3.6), squeeze=False)
@@ -312,7 +317,8 @@ def _bohai_figure(path: Path, maps: dict) -> str:
                       vmax=2, shading="auto")
         ax.contour(lon, lat, np.where(land, np.nan, ds["depth"].values), levels=[SHALLOW],
                    colors="k", linewidths=0.6)
-        ax.contourf(lon, lat, fast.astype(float), levels=[0.5, 1.5], colors=["red"], alpha=0.6)
+        ax.pcolormesh(lon, lat, np.ma.masked_where(~fast, fast), cmap=_red(), vmin=0,
+                      vmax=1, shading="auto")
         ax.set_xlim(119.5, 122.5)
         ax.set_ylim(39.0, 41.0)
         ax.set_title(f"{name} ice, seabed stress {'on' if on else 'off'}", fontsize=9)
