@@ -151,7 +151,7 @@ def shoal(quick: bool, out: Path, res: dict, figs: dict) -> None:
     m/s) and slides beyond; the floe over the deep water drifts with the free-drift
     speed of the drag balance (its mean particle velocity).  The fast ice's extent: the
     distance from the coast to the last x-face of row 0 that moves at most 1e-4 m/s
-    before the first that moves faster (the edge retreats, docs/landfast.md)."""
+    before the first that moves faster; then the fast ice kept for hours (:func:`_persist`)."""
     from taichi_ice.core.analytic import free_drift
     winds = (10.0, 14.0, 24.0) if quick else (10.0, 14.0, 24.0, 30.0)
     rows = {}
