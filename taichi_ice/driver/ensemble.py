@@ -10,9 +10,13 @@ own GPU) and runs its members one after another into ``OUT/members/NNN/`` (ordin
 directories), resetting Taichi after each to free its fields
 (:func:`~taichi_ice.driver.worker._release`).  After the members, the workers write their
 parts of ``OUT/ensemble.zarr`` (a ``member`` dimension,
-the perturbed values as coordinates; a failed member's part stays missing, NaN), and the
-driver writes ``OUT/statistics.nc`` (ensemble mean, spread and percentiles of thickness
-and concentration) and a picture of each output point with the ensemble spread.
+the perturbed values as coordinates; a failed member's part stays missing, NaN): the
+fields, the point series (``series_<var>``) and, for a case with ``[[structure]]``
+tables, the structure loads (``load_<var>``).  The driver writes ``OUT/statistics.nc``
+(ensemble mean, spread and percentiles of thickness and concentration, of the loads'
+force and the ice at the structures, and the fraction of members in each failure mode
+and lock-in state: :mod:`taichi_ice.driver.loadstats`) and a picture of each output
+point and each structure with the ensemble spread.
 """
 from __future__ import annotations
 
@@ -28,8 +32,8 @@ import numpy as np
 from ..config import SCHEMA, ConfigError, load_case
 from .members import (Ensemble, EnsembleError, Member, load_ensemble, members_of,
                       write_perturbations)
-from .worker import (_member_dataset, _one_line, _seconds, _write_json, probe_backend,
-                     run_member, write_part)
+from .worker import (TIME_DIMS, _member_dataset, _one_line, _seconds, _write_json,
+                     probe_backend, run_member, write_part)
 
 __all__ = ["Ensemble", "EnsembleError", "Result", "load_ensemble", "run_ensemble"]
 
@@ -300,18 +304,19 @@ def _combine(client, ens: Ensemble, members: list, records: dict, dirs: list, ou
     first = min(i for i in records if records[i]["status"] == "done")
     from ..output.points import parse_points
     stations = [p[0] for p in parse_points(ens.base["output"]["series"])]
-    tmpl = _member_dataset(dirs[first], stations)
+    structures = tuple(t["name"] for t in ens.base.get("structure") or ())
+    tmpl = _member_dataset(dirs[first], stations, structures)
     n = len(members)
     store = out / "ensemble.zarr"
     data = {}
     for v in tmpl.data_vars:
         var = tmpl[v]
-        if "time" not in var.dims and "series_time" not in var.dims:
+        when = [d for d in TIME_DIMS if d in var.dims]
+        if not when:
             data[v] = var                       # static fields: mask, crs, ...
             continue
         shape = (n,) + var.shape
-        per = max(1, int(var.size // max(1, var.sizes.get("time", var.sizes.get("series_time",
-                                                                                  1)))))
+        per = max(1, int(var.size // max(1, var.sizes[when[0]])))
         t_chunk = max(1, min(var.shape[0], (4 << 20) // max(1, per)))
         chunks = (1, t_chunk) + var.shape[1:]
         dtype = var.dtype if var.dtype.kind == "f" else np.float64
@@ -340,8 +345,10 @@ def _combine(client, ens: Ensemble, members: list, records: dict, dirs: list, ou
     ds.to_zarr(store, mode="w", compute=False, zarr_format=2, consolidated=True)
     times = _seconds(tmpl["time"]).tolist()
     stimes = _seconds(tmpl["series_time"]).tolist() if "series_time" in tmpl.dims else None
+    ltimes = _seconds(tmpl["load_time"]).tolist() if "load_time" in tmpl.dims else None
     futs = {client.submit(write_part, str(store.resolve()), i, str(dirs[i].resolve()),
-                          times, stimes, stations, pure=False, retries=2): i
+                          times, stimes, stations, ltimes, structures, pure=False,
+                          retries=2): i
             for i in sorted(records) if records[i]["status"] == "done"}
     for f, i in futs.items():
         try:
@@ -354,7 +361,7 @@ def _combine(client, ens: Ensemble, members: list, records: dict, dirs: list, ou
         store, mode="r+", region={"member": slice(0, n)}, zarr_format=2)
     import zarr
     zarr.consolidate_metadata(str(store))
-    stats, pics = _statistics(store, out, stations, ens.percentiles)
+    stats, pics = _statistics(store, out, stations, ens.percentiles, structures)
     return store, stats, pics
 
 
@@ -387,11 +394,15 @@ def _status_vars(ds, members: list, records: dict):
                                    {"long_name": "why the member failed (empty: it did not)"}))
 
 
-def _statistics(store: Path, out: Path, stations: list, percentiles: tuple):
+def _statistics(store: Path, out: Path, stations: list, percentiles: tuple,
+                structures: tuple = ()):
     """``statistics.nc``: mean, spread (standard deviation, ddof = 1) and percentiles over
-    the members that finished; and ``series_<point>_ensemble.png``."""
+    the members that finished, and for the structure loads' flags the fraction of those
+    members in each state (:mod:`taichi_ice.driver.loadstats`); and
+    ``series_<point>_ensemble.png``, ``loads_<structure>_ensemble.png``."""
     import xarray as xr
     from ..output.fields import write_netcdf
+    from .loadstats import flag_fractions, load_stat_names, loads_picture
     ds = xr.open_zarr(store, decode_times=False)
     ok = ds["member_status"].load() == "done"
     sub = ds.isel(member=np.flatnonzero(ok.values))
@@ -399,7 +410,7 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple):
     data = {}
     names = [v for v in STAT_VARS if v in sub] + [f"series_{v}" for v in STAT_VARS
                                                    if f"series_{v}" in sub]
-    for v in names:
+    for v in names + load_stat_names(sub):
         x = sub[v].load()
         a = {k: x.attrs[k] for k in ("units", "standard_name", "grid_mapping") if k in x.attrs}
         long = x.attrs.get("long_name", v)
@@ -414,6 +425,7 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple):
             quantile="percentile").assign_coords(percentile=q).assign_attrs(
             {k: a[k] for k in a if k != "standard_name"},
             long_name=f"ensemble percentiles of {long}", cell_methods="member: percentile")
+    data.update(flag_fractions(sub))
     st = xr.Dataset(data)
     st["percentile"].attrs.update(units="percent", long_name="percentile over the members")
     st.attrs = {k: v for k, v in ds.attrs.items() if k != "ensemble_table"}
@@ -421,6 +433,7 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple):
     path = out / "statistics.nc"
     write_netcdf(path, st)
     pics = [_series_picture(sub, st, k, name, out) for k, name in enumerate(stations)]
+    pics += [loads_picture(sub, st, k, name, out) for k, name in enumerate(structures)]
     return path, pics
 
 

@@ -1,7 +1,8 @@
 """The ensemble's Dask tasks, run in the worker processes: :func:`run_member` (one
 member into its run directory), :func:`probe_backend` (whether this worker can start
-the backend) and :func:`write_part` (a member's fields into its region of the combined
-Zarr store); and the reading of a member's output, which the driver shares.
+the backend) and :func:`write_part` (a member's fields, point series and structure
+loads into its region of the combined Zarr store); and the reading of a member's output
+(:func:`_member_dataset`), which the driver shares.
 
 Dask pickles these tasks by reference (module and name): they stay module-level
 functions of this module, which imports nothing of the driver side
@@ -20,6 +21,7 @@ import numpy as np
 
 from ..config import ConfigError, load_case
 
+TIME_DIMS = ("time", "series_time", "load_time")   # a member's records
 _RUN_LOCK = threading.Lock()       # a worker with several threads runs one member at a time
 
 
@@ -130,21 +132,27 @@ def _host() -> str:
 
 
 def write_part(store: str, index: int, run_dir: str, times: list, series_times: list | None,
-               stations: list) -> str | None:
-    """Write member ``index``'s fields (and point series) into its region of the
-    combined Zarr store (a Dask task, on any worker that sees ``run_dir``); None, or why
-    the member cannot join."""
+               stations: list, load_times: list | None = None,
+               structures: tuple = ()) -> str | None:
+    """Write member ``index``'s fields (and point series, and structure loads) into its
+    region of the combined Zarr store (a Dask task, on any worker that sees ``run_dir``);
+    None, or why the member cannot join."""
     try:
-        part = _member_dataset(Path(run_dir), stations)
+        part = _member_dataset(Path(run_dir), stations, structures)
     except (OSError, ValueError, KeyError) as exc:
         return f"its output cannot be read ({_one_line(exc)})"
-    for dim, ref, what in (("time", times, "output"), ("series_time", series_times,
-                                                       "point-series")):
+    for dim, ref, what in (("time", times, "output"),
+                           ("series_time", series_times, "point-series"),
+                           ("load_time", load_times, "structure-load")):
         if ref is not None and (part.sizes.get(dim) != len(ref) or not np.array_equal(
                 _seconds(part[dim]), np.asarray(ref, float))):
             return f"its {what} times differ from the ensemble's"
-    keep = [v for v in part.data_vars if "time" in part[v].dims or "series_time" in part[v].dims]
+    keep = [v for v in part.data_vars if set(part[v].dims) & set(TIME_DIMS)]
     part = part[keep].drop_vars([c for c in part.coords], errors="ignore")
+    for v in part.data_vars:            # the store's variables are float (NaN: missing)
+        if part[v].dtype.kind != "f":
+            part[v] = part[v].astype(np.float64)
+        part[v].encoding = {}
     part = part.expand_dims(member=1)
     part.to_zarr(store, region={"member": slice(index, index + 1)}, mode="r+",
                  zarr_format=2, consolidated=False)
@@ -160,9 +168,10 @@ def _seconds(t) -> np.ndarray:
     return v.astype(float)
 
 
-def _member_dataset(run_dir: Path, stations: list):
+def _member_dataset(run_dir: Path, stations: list, structures: tuple = ()):
     """The fields of a member, with its point series (``series_<var>`` on
-    (station, series_time)) joined."""
+    (station, series_time)) and its structure loads (``load_<var>`` on
+    (structure, load_time), from ``loads_<name>.nc``) joined."""
     import xarray as xr
 
     from ..output.result import open_fields
@@ -180,4 +189,37 @@ def _member_dataset(run_dir: Path, stations: list):
                                          {"long_name": "output point (output.series)"}))
         ser = ser.rename({v: f"series_{v}" for v in ser.data_vars})
         ds = ds.merge(ser, compat="override", combine_attrs="override")   # fields' attrs
+    if structures:
+        ds = ds.merge(_member_loads(run_dir, structures), compat="override",
+                      combine_attrs="override")
     return ds
+
+
+def _member_loads(run_dir: Path, structures: tuple):
+    """A member's ``loads_<name>.nc`` files as one dataset: ``load_<var>`` on (structure,
+    load_time), each variable's attributes (units, long_name, flag_values and
+    flag_meanings) kept.  A variable that only some structures have (a cone's force
+    components, a pile's stress rate) is NaN at the others; the flags stay integers."""
+    import xarray as xr
+    files = []
+    for name in structures:
+        with xr.open_dataset(run_dir / f"loads_{name}.nc") as s:
+            files.append(s.load())
+    t = files[0]["time"]
+    for name, s in zip(structures, files):
+        if s.sizes["time"] != t.size or not np.array_equal(s["time"].values, t.values):
+            raise ValueError(f"loads_{name}.nc: its times differ from loads_"
+                             f"{structures[0]}.nc's")
+    names = []
+    for s in files:
+        names += [v for v in s.data_vars if s[v].dims == ("time",) and v not in names]
+    data = {}
+    for v in names:
+        have = [s[v] for s in files if v in s]
+        arr = np.stack([s[v].values if v in s else np.full(t.size, np.nan) for s in files])
+        data[f"load_{v}"] = (("structure", "load_time"), arr, dict(have[0].attrs))
+    when = xr.Variable(("load_time",), t.values, dict(t.attrs), dict(t.encoding))
+    return xr.Dataset(data, coords={
+        "structure": ("structure", np.array(structures, dtype=object),
+                      {"long_name": "structure ([[structure]] name)"}),
+        "load_time": when})

@@ -1,0 +1,108 @@
+"""The ensemble's statistics of the structure loads (``[[structure]]``, docs/loads.md):
+which of the gathered ``load_<var>`` get a mean, spread and percentiles, the fractions
+of members in each state of the flag variables, and ``loads_<structure>_ensemble.png``.
+Used by :func:`taichi_ice.driver.ensemble._statistics`.
+
+The continuous variables (:data:`LOAD_STAT_VARS`) get the statistics of the fields.  The
+flags do not: a mean failure mode (0 open water ... 3 bending) means nothing.  For them
+what an engineer reads off an ensemble is how likely each state is: the fraction of the
+finished members in each flag state at each time (``load_failure_mode_fraction``,
+``load_lockin_fraction``), e.g. the chance that the ice is crushing against the pile at
+hour 30, or that frequency lock-in is possible there.  The force's direction is left out
+(an angle: its mean is that of force_x and force_y), as are the load frequency, period,
+frequency ratio and stress rate (NaN whenever a member has no load, so their statistics
+would be NaN at nearly every time a member is in open water or at rest).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..loads.structures import COMPONENTS
+
+# load_<var> with mean, spread and percentiles: the force, its components (those of the
+# methods the case uses), the ice the structure sees
+LOAD_STAT_VARS = ("force", "force_x", "force_y",
+                  *dict.fromkeys(k for c in COMPONENTS.values() for k in c),
+                  "thickness", "ice_thickness", "concentration", "ice_speed")
+LOAD_FLAGS = ("failure_mode", "lockin")
+
+
+def load_stat_names(sub) -> list:
+    """The ``load_<var>`` of the combined dataset that get mean, spread and percentiles."""
+    return [f"load_{v}" for v in LOAD_STAT_VARS if f"load_{v}" in sub]
+
+
+def flag_fractions(sub) -> dict:
+    """``load_<flag>_fraction`` on (structure, load_time, <flag>_state): the fraction of
+    the members of ``sub`` (those that finished) whose flag is in each state.  The state
+    coordinate holds the flag meanings, ``<flag>_flag`` the flag values; the fractions of
+    a time add up to 1."""
+    import xarray as xr
+    out = {}
+    n = sub.sizes["member"]
+    for v in LOAD_FLAGS:
+        name = f"load_{v}"
+        if name not in sub:
+            continue
+        x = sub[name].load()
+        values = np.asarray(x.attrs["flag_values"]).astype(np.int8).ravel()
+        meanings = str(x.attrs["flag_meanings"]).split()
+        dim = f"{v}_state"
+        frac = xr.concat([(x == f).sum("member") / n for f in values], dim=dim)
+        frac = frac.transpose(*[d for d in x.dims if d != "member"], dim)
+        long = x.attrs.get("long_name", v)
+        out[f"{name}_fraction"] = frac.assign_coords({
+            dim: (dim, np.array(meanings, dtype=object),
+                  {"long_name": f"state of the {v.replace('_', ' ')} flag"}),
+            f"{v}_flag": (dim, values, {"long_name": f"flag value of the state ({v})"}),
+        }).assign_attrs(units="1", long_name=f"fraction of the finished members in each "
+                                             f"state of the {long}")
+    return out
+
+
+def loads_picture(sub, st, k: int, name: str, out: Path) -> Path:
+    """``loads_<name>_ensemble.png``: each member's ice force on structure ``k`` (grey),
+    the ensemble mean and the percentile band, in MN; the ice thickness h_i it meets; the
+    fraction of members loading it (crushing or bending) and with lock-in possible."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t = np.asarray(sub["load_time"].values, float)   # seconds (the store read undecoded)
+    hours = (t - t[0]) / 3600.0 if t.size else t
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 7.5), sharex=True, dpi=100)
+    q = st["percentile"].values
+    for ax, v, scale, label in ((axes[0], "force", 1e-6, "ice force (MN)"),
+                                (axes[1], "ice_thickness", 100.0, "ice thickness h_i (cm)")):
+        for row in sub[f"load_{v}"].isel(structure=k).values * scale:
+            ax.plot(hours, row, color="0.6", lw=0.6)
+        pct = st[f"load_{v}_percentile"].isel(structure=k).values * scale
+        ax.fill_between(hours, pct[0], pct[-1], color="C0", alpha=0.25,
+                        label=f"{q[0]:g}-{q[-1]:g} percentile")
+        ax.plot(hours, st[f"load_{v}_mean"].isel(structure=k).values * scale, color="C0",
+                lw=2, label="ensemble mean")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=8, loc="best")
+    ax = axes[2]
+    if "load_failure_mode_fraction" in st:
+        fm = st["load_failure_mode_fraction"].isel(structure=k)
+        loaded = fm.sel(failure_mode_state=[s for s in ("crushing", "bending")
+                                            if s in fm["failure_mode_state"].values])
+        ax.step(hours, loaded.sum("failure_mode_state").values, where="post", color="C3",
+                label="loading it (crushing or bending)")
+    if "load_lockin_fraction" in st:
+        lk = st["load_lockin_fraction"].isel(structure=k)
+        if "lockin_possible" in lk["lockin_state"].values:
+            ax.step(hours, lk.sel(lockin_state="lockin_possible").values, where="post",
+                    color="C1", label="lock-in possible")
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_ylabel("fraction of members")
+    ax.legend(fontsize=8, loc="best")
+    ax.set_xlabel("hours from the start")
+    fig.suptitle(f"{name}: {sub.sizes['member']} members")
+    fig.tight_layout()
+    path = out / f"loads_{name}_ensemble.png"
+    fig.savefig(path)
+    plt.close(fig)
+    return path
