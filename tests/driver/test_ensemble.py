@@ -1,6 +1,7 @@
 """Ensembles on Dask (taichi_ice.driver.ensemble): the [ensemble] table, a 4-member ensemble on a
-2-worker LocalCluster (bit for bit against the same override runs alone), failures, a
-worker killed during a member, and a rerun that skips what is done."""
+2-worker LocalCluster (bit for bit against the same override runs alone, its structure
+loads too), failures, a worker killed during a member, and a rerun that skips what is
+done.  The combined loads' numbers in the default layer: test_ensemble_loads.py."""
 import json
 import math
 import os
@@ -57,6 +58,15 @@ seed = 7
 "wind.speed" = [6.0, 14.0]
 "physics.drag_air" = "normal(0.0015, 0.0002)"
 "wind.perturbation" = "ar1(2.0, 900)"
+"""
+PILE = """
+[[structure]]
+name = "pile"
+kind = "vertical"
+x = 9000.0
+y = 11000.0
+diameter = 2.0
+natural_frequency = 0.8
 """
 
 
@@ -234,7 +244,8 @@ def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_ta
 
 @pytest.mark.slow
 def test_four_members_on_two_workers_match_runs_alone(tmp_path, own_taichi):
-    case = _case(tmp_path)
+    """... and their loads on a pile (docs/loads.md) too, with the loads' statistics."""
+    case = _case(tmp_path, SWEEP + PILE)
     out = tmp_path / "ens"
     r = _cli("ensemble", case, "--workers", 2, "--out", out, "--dashboard", "none")
     assert r.returncode == 0, r.stderr
@@ -262,6 +273,10 @@ def test_four_members_on_two_workers_match_runs_alone(tmp_path, own_taichi):
         with xr.open_dataset(tmp_path / f"alone{m.index}" / "series_P.nc") as s:
             assert np.array_equal(ds["series_thickness"].sel(member=m.index, station="P")
                                   .values, s["thickness"].values)
+        with xr.open_dataset(tmp_path / f"alone{m.index}" / "loads_pile.nc") as s:
+            for v in ("force", "ice_thickness", "failure_mode", "lockin"):
+                assert np.array_equal(ds[f"load_{v}"].sel(member=m.index, structure="pile")
+                                      .values, s[v].values, equal_nan=True), v
     assert not np.array_equal(ds["thickness"].sel(member=0), ds["thickness"].sel(member=2))
     with xr.open_dataset(out / "statistics.nc") as st:  # against numpy over the members
         h = ds["thickness"].values
@@ -272,7 +287,17 @@ def test_four_members_on_two_workers_match_runs_alone(tmp_path, own_taichi):
         assert np.allclose(st["thickness_percentile"].values, p, rtol=1e-12, atol=1e-15)
         assert list(st["percentile"].values) == [10, 50, 90]
         assert st.attrs["ensemble_members"] == 4
+        f = ds["load_force"].sel(structure="pile").values
+        assert f.max() > 0
+        assert np.allclose(st["load_force_mean"].sel(structure="pile"), f.mean(0),
+                           rtol=1e-13, atol=0)
+        assert np.allclose(st["load_force_percentile"].sel(structure="pile"),
+                           np.percentile(f, [10, 50, 90], axis=0), rtol=1e-12, atol=0)
+        mode = ds["load_failure_mode"].sel(structure="pile").values
+        assert np.array_equal(st["load_failure_mode_fraction"].sel(
+            structure="pile", failure_mode_state="crushing").values * 4, (mode == 2).sum(0))
     assert (out / "series_P_ensemble.png").stat().st_size > 10000
+    assert (out / "loads_pile_ensemble.png").stat().st_size > 10000
     # a rerun skips the members done: no member runs again, the results are rebuilt
     stamps = [(out / "members" / f"{i:03d}" / "fields.nc").stat().st_mtime_ns for i in range(4)]
     r = _cli("ensemble", case, "--workers", 1, "--out", out, "--dashboard", "none")
@@ -348,6 +373,8 @@ def test_killed_worker_and_failed_members(tmp_path):
     assert "physics.drag_air" in ds["member_error"].values[1]
     h = ds["thickness"].values
     assert np.isfinite(h[[0, 2]]).all() and np.isnan(h[[1, 3]]).all()
+    assert not [v for v in ds.variables if v.startswith("load_")]     # no structures
+    assert "structure" not in ds.dims and not list(out.glob("loads_*"))
     assert list(ds["wind_speed"].values) == [8.0, 10.0, 12.0, 10.0]   # the case's 10
     with xr.open_dataset(out / "statistics.nc") as st:
         assert st.attrs["ensemble_members"] == 2
