@@ -66,9 +66,9 @@ def pytest_addoption(parser):
 # whichever frees up; so the longest files go first and no long file comes last.
 SLOW_FILES = ("test_restart.py", "test_kernels.py", "test_bohai.py", "test_model.py",
               "test_cli.py", "test_solvers.py", "test_constituents.py", "test_ridging_more.py",
-              "test_arctic.py",
-              "test_ensemble.py", "test_ensemble_loads.py", "test_guards.py", "test_model_files.py", "test_bench.py",
-              "test_eulerian.py", "test_cf.py", "test_phases.py")
+              "test_arctic.py", "test_ensemble.py", "test_ensemble_loads.py", "test_guards.py",
+              "test_model_files.py", "test_bench.py", "test_eulerian.py", "test_cf.py",
+              "test_phases.py")
 # (default layer, longest first by the durations of a CI run; the slow layer's files
 # are short in it)
 
