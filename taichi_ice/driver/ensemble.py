@@ -402,7 +402,7 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple,
     ``series_<point>_ensemble.png``, ``loads_<structure>_ensemble.png``."""
     import xarray as xr
     from ..output.fields import write_netcdf
-    from .loadstats import flag_fractions, load_stat_names, loads_picture
+    from .loadstats import flag_fractions, load_stat_names, loads_picture, peak_force
     ds = xr.open_zarr(store, decode_times=False)
     ok = ds["member_status"].load() == "done"
     sub = ds.isel(member=np.flatnonzero(ok.values))
@@ -426,6 +426,7 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple,
             {k: a[k] for k in a if k != "standard_name"},
             long_name=f"ensemble percentiles of {long}", cell_methods="member: percentile")
     data.update(flag_fractions(sub))
+    data.update(peak_force(sub, q))
     st = xr.Dataset(data)
     st["percentile"].attrs.update(units="percent", long_name="percentile over the members")
     st.attrs = {k: v for k, v in ds.attrs.items() if k != "ensemble_table"}

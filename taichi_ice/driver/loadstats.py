@@ -12,6 +12,12 @@ hour 30, or that frequency lock-in is possible there.  The force's direction is 
 (an angle: its mean is that of force_x and force_y), as are the load frequency, period,
 frequency ratio and stress rate (NaN whenever a member has no load, so their statistics
 would be NaN at nearly every time a member is in open water or at rest).
+
+The design figure is each member's largest force over the run: ``load_force_peak`` on
+(member, structure), the peak of every finished member, with its mean, spread and
+percentiles over the members (``load_force_peak_mean`` ...) on (structure): the spread
+of the extreme, which the mean series does not give (its peak is lower whenever the
+members peak at different times).
 """
 from __future__ import annotations
 
@@ -60,6 +66,35 @@ def flag_fractions(sub) -> dict:
         }).assign_attrs(units="1", long_name=f"fraction of the finished members in each "
                                              f"state of the {long}")
     return out
+
+
+def peak_force(sub, percentiles) -> dict:
+    """``load_force_peak`` (member, structure): each finished member's largest force at
+    each structure over the run (0 where it never had a load), and its mean, spread
+    (ddof = 1) and ``percentiles`` over the members on (structure)."""
+    if "load_force" not in sub:
+        return {}
+    x = sub["load_force"].load()
+    peak = x.max("load_time", skipna=True)
+    a = {"units": x.attrs.get("units", "N")}
+    q = np.asarray(percentiles, float)
+    n = peak.sizes["member"]
+    return {
+        "load_force_peak": peak.assign_attrs(
+            a, long_name="the member's largest ice force over the run",
+            cell_methods="load_time: maximum"),
+        "load_force_peak_mean": peak.mean("member").assign_attrs(
+            a, long_name="ensemble mean of the members' largest ice force",
+            cell_methods="load_time: maximum member: mean"),
+        "load_force_peak_spread": peak.std("member", ddof=1 if n > 1 else 0).assign_attrs(
+            a, long_name="ensemble spread (standard deviation) of the members' largest "
+                         "ice force",
+            cell_methods="load_time: maximum member: standard_deviation"),
+        "load_force_peak_percentile": peak.quantile(q / 100.0, "member").rename(
+            quantile="percentile").assign_coords(percentile=q).assign_attrs(
+            a, long_name="ensemble percentiles of the members' largest ice force",
+            cell_methods="load_time: maximum member: percentile"),
+    }
 
 
 def loads_picture(sub, st, k: int, name: str, out: Path) -> Path:

@@ -205,6 +205,18 @@ def test_statistics_of_the_loads_are_numpys_over_the_finished_members(members, c
                 count = (x == flag).sum(0)
                 assert np.array_equal(frac.sel(structure=name).values[:, j] * 4, count)
         assert np.allclose(frac.sum(f"{v}_state"), 1.0, rtol=0, atol=1e-15)
+    # the design figure: each member's largest force, and its statistics over the members
+    for name in NAMES:
+        peaks = np.array([files[i][name]["force"].values.max() for i in GOOD])
+        got = st["load_force_peak"].sel(structure=name).values
+        assert np.array_equal(got, peaks) and peaks.max() > 0 and len(set(peaks)) > 1
+        assert float(st["load_force_peak_mean"].sel(structure=name)) == pytest.approx(
+            peaks.mean(), rel=1e-14)
+        assert float(st["load_force_peak_spread"].sel(structure=name)) == pytest.approx(
+            peaks.std(ddof=1), rel=1e-12)
+        assert np.allclose(st["load_force_peak_percentile"].sel(structure=name).values,
+                           np.percentile(peaks, q), rtol=1e-13, atol=0)
+    assert st["load_force_peak"].attrs["units"] == "N"
     risk = st["load_lockin_fraction"].sel(lockin_state="lockin_possible")
     assert 0 < float(risk.sel(structure="pile").max()) <= 1
 
