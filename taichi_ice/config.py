@@ -62,11 +62,34 @@ def _check_value(src: str, section: str, name: str, key: Key, value: Any) -> Any
     return value
 
 
+def structure_key(dotted: str) -> tuple[str, str, Key | None] | None:
+    """(structure name, key, its :data:`STRUCTURE` entry or None) of a key
+    ``structure.NAME.KEY`` (the name may hold dots: the key is the last part); None for
+    a key of the other sections."""
+    if not dotted.startswith("structure."):
+        return None
+    name, _, key = dotted[len("structure."):].rpartition(".")
+    return name, key, STRUCTURE.get(key)
+
+
+def _bad_structure_key(what: str) -> ConfigError:
+    return ConfigError(f"{what}: a structure's key is structure.NAME.KEY, NAME that of a "
+                       "[[structure]] of the case, KEY one of: " + ", ".join(STRUCTURE))
+
+
 def _parse_override(item: str) -> tuple[str, str, Any]:
+    """``SECTION.NAME=VALUE`` as (section, name, value); ``structure.NAME.KEY=VALUE`` as
+    ("structure", "NAME.KEY", value)."""
     if "=" not in item:
         raise ConfigError(f"--set '{item}': expected KEY=VALUE, e.g. --set wind.speed=20")
     path, raw = item.split("=", 1)
     path = path.strip()
+    st = structure_key(path)
+    if st is not None:
+        name, key, spec = st
+        if not name or spec is None:
+            raise _bad_structure_key(f"--set '{item}'")
+        return "structure", f"{name}.{key}", _toml_value(item, raw, spec)
     parts = path.split(".")
     if len(parts) != 2 or not all(parts):
         raise ConfigError(f"--set '{item}': the key must be SECTION.NAME, e.g. wind.speed")
@@ -77,14 +100,18 @@ def _parse_override(item: str) -> tuple[str, str, Any]:
     if name not in SCHEMA[section]:
         raise ConfigError(f"--set '{item}': unknown key '{path}'; allowed in [{section}]: "
                           + ", ".join(SCHEMA[section]))
+    return section, name, _toml_value(item, raw, SCHEMA[section][name])
+
+
+def _toml_value(item: str, raw: str, key: Key) -> Any:
+    """The TOML value of ``--set`` text ``raw`` (a bare word for a string key)."""
     try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        return tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
-        if SCHEMA[section][name].kind is not str:
+        if key.kind is not str:
             raise ConfigError(f"--set '{item}': '{raw}' is not a TOML value; "
-                              f"allowed: {SCHEMA[section][name].allowed()}") from None
-        value = raw.strip()
-    return section, name, value
+                              f"allowed: {key.allowed()}") from None
+        return raw.strip()
 
 
 def read_toml(path: Path, what: str) -> dict:
@@ -108,7 +135,8 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
     ----------
     case : path of a TOML case file, or a dict of the same shape.
     overrides : ``["section.key=value", ...]`` (values parsed as TOML) or a dict
-        ``{"section.key": value}``.
+        ``{"section.key": value}``; ``structure.NAME.KEY`` sets key KEY of the
+        ``[[structure]]`` named NAME.
     check_files : resolve the file keys and check that the files exist (False when
         re-reading the configuration stored in an output file, e.g. to redraw it).
 
@@ -147,10 +175,16 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
     if isinstance(overrides, dict):
         items = [(*k.split(".", 1), v) for k, v in overrides.items()]
         for item in items:
-            if len(item) != 3 or item[0] not in SCHEMA or item[1] not in SCHEMA[item[0]]:
+            st = structure_key(".".join(map(str, item[:-1])))
+            if st is not None:
+                if not st[0] or st[2] is None:
+                    raise _bad_structure_key(f"override '{item[0]}.{item[1]}'")
+            elif len(item) != 3 or item[0] not in SCHEMA or item[1] not in SCHEMA[item[0]]:
                 raise ConfigError(f"override: unknown key '{'.'.join(map(str, item[:-1]))}'")
     else:
         items = [_parse_override(o) for o in overrides or []]
+    structures = _override_structures(structures, [i for i in items if i[0] == "structure"])
+    items = [i for i in items if i[0] != "structure"]
     for section, name, value in items:
         cfg[section][name] = _check_value("--set", section, name, SCHEMA[section][name], value)
 
@@ -173,6 +207,26 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
     _check_consistency(src, cfg)
     cfg["structure"] = _check_structures(src, cfg, structures)
     return cfg
+
+
+def _override_structures(tables, items: list):
+    """The ``[[structure]]`` tables with the overrides ("structure", "NAME.KEY", value)
+    set (the tables are checked after, as given in the case)."""
+    if not items or not isinstance(tables, list):
+        return tables                   # (not an array of tables: _check_structures says)
+    tables = [dict(t) if isinstance(t, dict) else t for t in tables]
+    names = [str(t.get("name")) for t in tables if isinstance(t, dict)]
+    for _, dotted, value in items:
+        name, key = dotted.rsplit(".", 1)
+        hits = [t for t in tables if isinstance(t, dict) and t.get("name") == name]
+        if not hits:
+            raise ConfigError(f"--set structure.{dotted}: the case has no [[structure]] "
+                              f"named {name!r}; allowed: "
+                              + (", ".join(names) or "none (the case has no [[structure]])"))
+        value = _check_value("--set", "structure", dotted, STRUCTURE[key], value)
+        for t in hits:
+            t[key] = value
+    return tables
 
 
 def _coriolis_from_latitude(src: str, cfg: dict, given: set) -> None:

@@ -67,7 +67,8 @@ def _parser() -> argparse.ArgumentParser:
                           "terminal)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a case key, value as TOML "
-                                               "(e.g. --set wind.speed=20)")
+                                               "(e.g. --set wind.speed=20; a structure's: "
+                                               "--set structure.NAME.diameter=4)")
     ens = sub.add_parser("ensemble", help="run an ensemble or parameter sweep of a case "
                                           "on a Dask cluster ([ensemble] table)")
     ens.add_argument("case", help="case file (TOML) with an [ensemble] table")

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import SCHEMA, ConfigError, load_case
+from ..config import SCHEMA, ConfigError, load_case, structure_key
 from .members import (Ensemble, EnsembleError, Member, load_ensemble, members_of,
                       write_perturbations)
 from .worker import (TIME_DIMS, _member_dataset, _one_line, _seconds, _write_json,
@@ -279,7 +279,15 @@ def _coordinates(ens: Ensemble, members: list) -> dict:
                 keys.append(k)
     coords = {}
     for k in keys:
-        if "." in k:
+        st = structure_key(k)
+        if st is not None:                      # structure.NAME.KEY: the structure's key
+            table = next(t for t in base["structure"] if t["name"] == st[0])
+            vals = [m.values.get(k, table.get(st[1])) for m in members]
+            attrs = {"long_name": f"case key {k} of the member", "case_key": k}
+            unit = st[2].unit
+            if unit:
+                attrs["units"] = unit
+        elif "." in k:
             section, name = k.split(".")
             vals = [m.values.get(k, base[section][name]) for m in members]
             attrs = {"long_name": f"case key {k} of the member", "case_key": k}

@@ -34,7 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import SCHEMA, ConfigError, Key, _check_value, load_case, read_toml
+from ..config import (SCHEMA, ConfigError, Key, _check_value, load_case, read_toml,
+                      structure_key)
+from ..schema import STRUCTURE
 
 MAX_MEMBERS = 100000
 PERCENTILES = (10.0, 50.0, 90.0)
@@ -109,7 +111,27 @@ def _flat(src: str, where: str, table) -> dict:
     return out
 
 
-def _key(src: str, where: str, dotted: str) -> tuple[str, str, Key]:
+FIXED_STRUCTURE = ("name", "kind", "method")   # [[structure]] keys alike in every member
+
+
+def _key(src: str, where: str, dotted: str, structures: tuple = ()) -> tuple[str, str, Key]:
+    """(section, name, Key) of a case key the members may vary; ``structure.NAME.KEY``
+    (a key of the case's ``[[structure]]`` NAME, one of ``structures``) gives
+    ("structure", "NAME.KEY", Key)."""
+    st = structure_key(dotted)
+    if st is not None:
+        name, key, spec = st
+        if name not in structures or spec is None:
+            raise EnsembleError(f"{src}: {where}: unknown case key '{dotted}'; allowed for a "
+                                "structure: structure.NAME.KEY, NAME one of the case's "
+                                f"[[structure]] ({', '.join(structures) or 'it has none'}),"
+                                " KEY one of " + ", ".join(k for k in STRUCTURE
+                                                           if k not in FIXED_STRUCTURE))
+        if key in FIXED_STRUCTURE:   # name: the structure axis; kind, method: the variables
+            raise EnsembleError(f"{src}: {where}: '{dotted}' cannot vary between members (the "
+                                "combined dataset's structure axis and load variables); "
+                                "allowed: the other keys of a [[structure]]")
+        return "structure", f"{name}.{key}", spec
     parts = dotted.split(".")
     if len(parts) != 2 or parts[0] not in SCHEMA or parts[1] not in SCHEMA[parts[0]]:
         raise EnsembleError(f"{src}: {where}: unknown case key '{dotted}'; allowed: "
@@ -133,9 +155,9 @@ def _numbers(src: str, where: str, text: str, n: int) -> tuple:
     return vals
 
 
-def _perturbation(src: str, dotted: str, spec) -> Perturbation:
+def _perturbation(src: str, dotted: str, spec, structures: tuple = ()) -> Perturbation:
     where = f"ensemble.perturb '{dotted}'"
-    section, name, key = _key(src, where, dotted)
+    section, name, key = _key(src, where, dotted, structures)
     if isinstance(spec, list):
         if not spec:
             raise EnsembleError(f"{src}: {where}: an empty list; allowed: one value or more")
@@ -183,6 +205,7 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
     checked too (:func:`taichi_ice.config.load_case`)."""
     case = Path(case)
     base = load_case(case)                        # a bad case fails before anything else
+    names = tuple(t["name"] for t in base["structure"])       # its [[structure]]
     src = str(ensemble_file if ensemble_file is not None else case)
     raw = read_toml(Path(src), "ensemble file")
     if ensemble_file is not None:
@@ -222,7 +245,7 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
         for k, row in enumerate(rows):
             flat = _flat(src, f"ensemble.member[{k}]", row)
             for dotted in flat:
-                _key(src, f"ensemble.member[{k}]", dotted)
+                _key(src, f"ensemble.member[{k}]", dotted, names)
             explicit.append(flat)
         n = len(explicit)
         given = members if members is not None else table.get("members")
@@ -232,7 +255,7 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
                 raise EnsembleError(f"{src}: {given} members asked for but "
                                     f"{n} [[ensemble.member]] tables given; allowed: {n}")
     else:
-        perts = [_perturbation(src, k, v)
+        perts = [_perturbation(src, k, v, names)
                  for k, v in _flat(src, "ensemble.perturb", table.get("perturb", {})).items()]
         if not perts:
             raise EnsembleError(f"{src}: [ensemble] perturbs nothing; allowed: "

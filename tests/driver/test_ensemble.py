@@ -164,9 +164,43 @@ def test_ar1_statistics_and_its_csv_round_trip(tmp_path):
     ("[ensemble]\n[[ensemble.member]]\n\"time.duration\" = 60.0\n", "cannot vary"),
 ])
 def test_bad_tables_fail_with_one_line(tmp_path, table, match):
+    _fails_with_one_line(tmp_path, table, match)
+
+
+def _fails_with_one_line(tmp_path, table, match):
     with pytest.raises(ConfigError, match=match) as exc:
         load_ensemble(_case(tmp_path, table))
     assert "\n" not in str(exc.value) and "small.toml" in str(exc.value)
+
+
+@pytest.mark.parametrize("table, match", [
+    (PILE + "[ensemble]\nmembers = 2\n[ensemble.perturb]\n\"structure.pile.kind\" = "
+     "[\"vertical\", \"cone\"]\n", "'structure.pile.kind' cannot vary between members"),
+    (PILE + "[ensemble]\nmembers = 2\n[ensemble.perturb]\n\"structure.piles.diameter\" = "
+     "[1.0, 2.0]\n", r"unknown case key 'structure.piles.diameter'.*\(pile\)"),
+    (PILE + "[ensemble]\nmembers = 2\n[ensemble.perturb]\n\"structure.pile.diameter\" = "
+     "[1.0, -2.0]\n", "out of range"),
+])
+def test_bad_structure_keys_fail_with_one_line(tmp_path, table, match):
+    _fails_with_one_line(tmp_path, table, match)
+
+
+def test_members_vary_a_structures_key(tmp_path):
+    """``structure.NAME.KEY`` in [ensemble.perturb]: each member's case has its value at
+    that structure, and the combined dataset's coordinate carries it with its unit."""
+    from taichi_ice.config import load_case
+    from taichi_ice.driver.ensemble import _coordinates
+    ens = load_ensemble(_case(tmp_path, PILE + "[ensemble]\nmembers = 4\n[ensemble.perturb]\n"
+                              "\"structure.pile.natural_frequency\" = [0.5, 1.25]\n"
+                              "\"structure.pile.crushing_strength\" = [1.0e6, 2.0e6]\n"))
+    members = members_of(ens)
+    got = [(s["natural_frequency"], s["crushing_strength"])
+           for s in (load_case(ens.case, m.overrides)["structure"][0] for m in members)]
+    assert got == [(0.5, 1e6), (0.5, 2e6), (1.25, 1e6), (1.25, 2e6)]
+    coords = _coordinates(ens, members)
+    dims, vals, attrs = coords["structure_pile_natural_frequency"]
+    assert dims == "member" and vals.tolist() == [0.5, 0.5, 1.25, 1.25]
+    assert attrs["units"] == "Hz" and attrs["case_key"] == "structure.pile.natural_frequency"
 
 
 def test_cli_errors_before_any_work(tmp_path):

@@ -54,6 +54,38 @@ def test_bad_structure_tables_are_one_line_errors(tables, words):
     assert "\n" not in msg and all(w in msg for w in words), msg
 
 
+def test_set_changes_a_structures_key():
+    """``--set structure.NAME.KEY=VALUE`` (and the dict form) sets that key of that
+    structure only; a name may hold dots (the key is the last part)."""
+    named = {**PILE, "name": "JZ.9-1"}
+    cfg = load_case(case(CONE, named), ["structure.cone.flexural_strength=0.9e6",
+                                        "structure.JZ.9-1.diameter=3.5"])
+    cone, pile = cfg["structure"]
+    assert cone["flexural_strength"] == 0.9e6 and pile["diameter"] == 3.5
+    plain = load_case(case(CONE, named))["structure"]
+    assert {k: v for k, v in cone.items() if k != "flexural_strength"} == \
+        {k: v for k, v in plain[0].items() if k != "flexural_strength"}
+    assert plain[0]["flexural_strength"] == 0.6e6 and plain[1]["diameter"] == 2.0
+    again = load_case(case(CONE, named), {"structure.cone.flexural_strength": 0.9e6})
+    assert again["structure"][0] == cone
+
+
+@pytest.mark.parametrize("item, words", [
+    ("structure.cones.diameter=5", ["no [[structure]] named 'cones'", "cone, pile"]),
+    ("structure.cone.colour=1", ["structure.NAME.KEY", "flexural_strength"]),
+    ("structure.diameter=5", ["structure.NAME.KEY"]),
+    ("structure.cone.diameter=-1", ["--set", "'structure.cone.diameter' = -1.0",
+                                    "out of range", "> 0"]),
+    ("structure.pile.kind=tripod", ["'structure.pile.kind'", "'vertical', 'cone'"]),
+    ("structure.cone.angle=big", ["not a TOML value"]),
+])
+def test_bad_structure_overrides_are_one_line(item, words):
+    with pytest.raises(ConfigError) as err:
+        load_case(case(CONE, PILE), [item])
+    msg = str(err.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
+
+
 def test_a_structure_table_reads_back_through_toml():
     """The resolved case (stored in every file, read by --resume and render) keeps the
     structures: load_case of its TOML gives the same tables."""
