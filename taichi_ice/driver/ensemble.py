@@ -447,29 +447,10 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple,
 
 
 def _series_picture(sub, st, k: int, name: str, out: Path) -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    t = np.asarray(sub["series_time"].values, float)
-    hours = (t - t[0]) / 3600.0 if t.size else t
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True, dpi=100)
-    for ax, v, scale, unit in ((axes[0], "thickness", 100.0, "cm"),
-                               (axes[1], "concentration", 1.0, "")):
-        x = sub[f"series_{v}"].isel(station=k).values * scale
-        for row in x:
-            ax.plot(hours, row, color="0.6", lw=0.6)
-        pct = st[f"series_{v}_percentile"].isel(station=k).values * scale
-        ax.fill_between(hours, pct[0], pct[-1], color="C0", alpha=0.25,
-                        label=f"{st['percentile'].values[0]:g}-{st['percentile'].values[-1]:g} "
-                              "percentile")
-        ax.plot(hours, st[f"series_{v}_mean"].isel(station=k).values * scale, color="C0",
-                lw=2, label="ensemble mean")
-        ax.set_ylabel(f"{v} ({unit})" if unit else v)
-        ax.legend(fontsize=8, loc="best")
-    axes[1].set_xlabel("hours from the start")
-    fig.suptitle(f"{name}: {sub.sizes['member']} members")
-    fig.tight_layout()
-    path = out / f"series_{name}_ensemble.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    from .loadstats import save_picture, spread_panels
+    where = {"station": k}
+    fig, axes, _ = spread_panels(sub, st, "series_time", [
+        (0, "series_thickness", where, 100.0, "thickness (cm)"),
+        (1, "series_concentration", where, 1.0, "concentration")], 2)
+    return save_picture(fig, axes, f"{name}: {sub.sizes['member']} members",
+                        out / f"series_{name}_ensemble.png")

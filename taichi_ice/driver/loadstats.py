@@ -1,6 +1,7 @@
 """The ensemble's statistics of the structure loads (``[[structure]]``, docs/loads.md):
 which of the gathered ``load_<var>`` get a mean, spread and percentiles, the fractions
-of members in each state of the flag variables, and ``loads_<structure>_ensemble.png``.
+of members in each state of the flag variables, ``loads_<structure>_ensemble.png``, and the
+members-and-spread panels that it and the point series' pictures share.
 Used by :func:`taichi_ice.driver.ensemble._statistics`.
 
 The continuous variables (:data:`LOAD_STAT_VARS`) get the statistics of the fields.  The
@@ -97,28 +98,51 @@ def peak_force(sub, percentiles) -> dict:
     }
 
 
+def spread_panels(sub, st, time: str, rows: list, panels: int):
+    """A figure of ``panels`` panels over the hours from the start of ``sub[time]``; in
+    panel k of each row (k, variable v, selection, scale, y label) every member of
+    ``sub[v]`` (grey), the percentile band of ``st[v + "_percentile"]`` and the mean
+    ``st[v + "_mean"]``.  Returns (figure, axes, hours)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t = np.asarray(sub[time].values, float)   # seconds (the store read undecoded)
+    hours = (t - t[0]) / 3600.0 if t.size else t
+    fig, axes = plt.subplots(panels, 1, figsize=(7.5, 2.5 * panels + 0.5), sharex=True,
+                             dpi=100)
+    q = st["percentile"].values
+    for k, v, where, scale, label in rows:
+        ax = axes[k]
+        for row in sub[v].isel(where).values * scale:
+            ax.plot(hours, row, color="0.6", lw=0.6)
+        pct = st[f"{v}_percentile"].isel(where).values * scale
+        ax.fill_between(hours, pct[0], pct[-1], color="C0", alpha=0.25,
+                        label=f"{q[0]:g}-{q[-1]:g} percentile")
+        ax.plot(hours, st[f"{v}_mean"].isel(where).values * scale, color="C0", lw=2,
+                label="ensemble mean")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=8, loc="best")
+    return fig, axes, hours
+
+
+def save_picture(fig, axes, title: str, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+    axes[-1].set_xlabel("hours from the start")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def loads_picture(sub, st, k: int, name: str, out: Path) -> Path:
     """``loads_<name>_ensemble.png``: each member's ice force on structure ``k`` (grey),
     the ensemble mean and the percentile band, in MN; the ice thickness h_i it meets; the
     fraction of members loading it (crushing or bending) and with lock-in possible."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    t = np.asarray(sub["load_time"].values, float)   # seconds (the store read undecoded)
-    hours = (t - t[0]) / 3600.0 if t.size else t
-    fig, axes = plt.subplots(3, 1, figsize=(7.5, 7.5), sharex=True, dpi=100)
-    q = st["percentile"].values
-    for ax, v, scale, label in ((axes[0], "force", 1e-6, "ice force (MN)"),
-                                (axes[1], "ice_thickness", 100.0, "ice thickness h_i (cm)")):
-        for row in sub[f"load_{v}"].isel(structure=k).values * scale:
-            ax.plot(hours, row, color="0.6", lw=0.6)
-        pct = st[f"load_{v}_percentile"].isel(structure=k).values * scale
-        ax.fill_between(hours, pct[0], pct[-1], color="C0", alpha=0.25,
-                        label=f"{q[0]:g}-{q[-1]:g} percentile")
-        ax.plot(hours, st[f"load_{v}_mean"].isel(structure=k).values * scale, color="C0",
-                lw=2, label="ensemble mean")
-        ax.set_ylabel(label)
-        ax.legend(fontsize=8, loc="best")
+    where = {"structure": k}
+    fig, axes, hours = spread_panels(sub, st, "load_time", [
+        (0, "load_force", where, 1e-6, "ice force (MN)"),
+        (1, "load_ice_thickness", where, 100.0, "ice thickness h_i (cm)")], 3)
     ax = axes[2]
     if "load_failure_mode_fraction" in st:
         fm = st["load_failure_mode_fraction"].isel(structure=k)
@@ -134,10 +158,5 @@ def loads_picture(sub, st, k: int, name: str, out: Path) -> Path:
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("fraction of members")
     ax.legend(fontsize=8, loc="best")
-    ax.set_xlabel("hours from the start")
-    fig.suptitle(f"{name}: {sub.sizes['member']} members")
-    fig.tight_layout()
-    path = out / f"loads_{name}_ensemble.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_picture(fig, axes, f"{name}: {sub.sizes['member']} members",
+                        out / f"loads_{name}_ensemble.png")
