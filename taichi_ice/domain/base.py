@@ -12,6 +12,7 @@ domain that needs them is built.
 import numpy as np
 
 from ..errors import ConfigError
+from .keys import no_water_depth
 
 
 class Domain:
@@ -227,8 +228,7 @@ class ArcticDomain(_Geographic):
         return 1 - geo.land, geo.thickness, geo.concentration
 
     def water_depth(self, shape: tuple) -> np.ndarray:
-        raise ConfigError("key 'physics.seabed_stress': the arctic domain has no water "
-                          "depth; allowed: a basin or lonlat domain")
+        raise no_water_depth("case")
 
     def lonlat_of(self, x, y):
         from .arctic import lonlat

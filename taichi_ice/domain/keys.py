@@ -10,6 +10,15 @@ import math
 
 from ..errors import ConfigError
 
+
+def no_water_depth(src: str) -> ConfigError:
+    """The seabed stress on the Arctic domain, which has no bathymetry (the case's check
+    and :meth:`taichi_ice.domain.base.ArcticDomain.water_depth` both say it)."""
+    return ConfigError(f"{src}: key 'physics.seabed_stress' = true needs the water depth, "
+                       "which domain.kind = 'arctic' does not have; allowed: a basin or "
+                       "lonlat domain")
+
+
 EARTH_RADIUS = 6371000.0   # m, the sphere of the lonlat metric
 OMEGA = 7.2921e-5          # Earth's rotation rate (1/s)
 
@@ -80,9 +89,7 @@ def check(src: str, cfg: dict) -> None:
                                   f"allowed: arctic.{axis}_min + domain.length_{axis} <= 6e6 "
                                   "(EPSG:3413)")
     if cfg["physics"]["seabed_stress"] and kind == "arctic":
-        raise ConfigError(f"{src}: key 'physics.seabed_stress' = true needs the water depth, "
-                          "which domain.kind = 'arctic' does not have; allowed: a basin or "
-                          "lonlat domain")
+        raise no_water_depth(src)
     tide = cfg["tide"]
     if tide["enabled"] and kind == "arctic":
         raise ConfigError(f"{src}: key 'tide.enabled' = true is not available for "
