@@ -346,16 +346,11 @@ class Model:
                          particle arrays in bin order
 
         :meth:`stage_calls` splits "p2g" and "transport" into their unfused kernels."""
-        g, p, law, phys = self.grid, self.particles, self.law, self.phys
+        g, p, phys = self.grid, self.particles, self.phys
         dt = 0.5 * self.dt
         launch, timers = self._launch, self.timers
         with timers["p2g"]:
-            if self.eulerian:
-                launch(advection.grid_begin, g, law, phys)  # M and P from the grid's h, N
-            else:
-                launch(_begin_half_step, g, p, law, phys)   # P2G
-            if phys.seabed:
-                launch(seabed.factors, g, phys)             # T_b of the new ice
+            self._p2g()
         if self.solver is not None:                         # the momentum balance
             with timers["momentum"]:
                 res = self.solver.solve(dt, first)
@@ -367,6 +362,17 @@ class Model:
                 launch(advection.transport, g, phys, dt, self.order, first)
             else:
                 launch(_end_half_step, g, p, phys, dt)      # G2P, drift, density, ice
+
+    def _p2g(self) -> None:
+        """The half-step's "p2g" stage: M and P on the grid from the particles (P2G) or
+        from the grid's h, N (Eulerian); with the seabed stress, its factors T_b."""
+        g, law, phys = self.grid, self.law, self.phys
+        if self.eulerian:
+            self._launch(advection.grid_begin, g, law, phys)
+        else:
+            self._launch(_begin_half_step, g, self.particles, law, phys)
+        if phys.seabed:
+            self._launch(seabed.factors, g, phys)           # T_b of the new ice
 
     def stage_calls(self, first: bool = True, solve: bool = True,
                     move_particles: bool = True) -> dict:
@@ -393,14 +399,7 @@ class Model:
         g, p, law, phys = self.grid, self.particles, self.law, self.phys
         dt = 0.5 * self.dt
         launch = self._launch
-        calls = {}
-        if self.eulerian:
-            calls["p2g"] = lambda: launch(advection.grid_begin, g, law, phys)
-        else:
-            calls["p2g"] = lambda: launch(_begin_half_step, g, p, law, phys)
-        if phys.seabed:
-            begin = calls["p2g"]
-            calls["p2g"] = lambda: (begin(), launch(seabed.factors, g, phys))
+        calls = {"p2g": self._p2g}
         if self.solver is not None and solve:
             calls["momentum"] = lambda: self.solver.solve(dt, first)
         elif self.solver is not None:
