@@ -447,10 +447,11 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple,
 
 
 def _series_picture(sub, st, k: int, name: str, out: Path) -> Path:
-    from .loadstats import save_picture, spread_panels
+    from ..output.points import save_time_figure
+    from .loadstats import spread_panels
     where = {"station": k}
     fig, axes, _ = spread_panels(sub, st, "series_time", [
         (0, "series_thickness", where, 100.0, "thickness (cm)"),
         (1, "series_concentration", where, 1.0, "concentration")], 2)
-    return save_picture(fig, axes, f"{name}: {sub.sizes['member']} members",
-                        out / f"series_{name}_ensemble.png")
+    return save_time_figure(fig, axes, f"{name}: {sub.sizes['member']} members",
+                            out / f"series_{name}_ensemble.png")

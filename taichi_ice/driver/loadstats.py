@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..loads.structures import COMPONENTS
+from ..output.points import save_time_figure, time_panels
 
 # load_<var> with mean, spread and percentiles: the force, its components (those of the
 # methods the case uses), the ice the structure sees
@@ -103,13 +104,9 @@ def spread_panels(sub, st, time: str, rows: list, panels: int):
     panel k of each row (k, variable v, selection, scale, y label) every member of
     ``sub[v]`` (grey), the percentile band of ``st[v + "_percentile"]`` and the mean
     ``st[v + "_mean"]``.  Returns (figure, axes, hours)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     t = np.asarray(sub[time].values, float)   # seconds (the store read undecoded)
     hours = (t - t[0]) / 3600.0 if t.size else t
-    fig, axes = plt.subplots(panels, 1, figsize=(7.5, 2.5 * panels + 0.5), sharex=True,
-                             dpi=100)
+    fig, axes = time_panels(panels, 2.5 * panels + 0.5)
     q = st["percentile"].values
     for k, v, where, scale, label in rows:
         ax = axes[k]
@@ -123,16 +120,6 @@ def spread_panels(sub, st, time: str, rows: list, panels: int):
         ax.set_ylabel(label)
         ax.legend(fontsize=8, loc="best")
     return fig, axes, hours
-
-
-def save_picture(fig, axes, title: str, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-    axes[-1].set_xlabel("hours from the start")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
 
 
 def loads_picture(sub, st, k: int, name: str, out: Path) -> Path:
@@ -158,5 +145,5 @@ def loads_picture(sub, st, k: int, name: str, out: Path) -> Path:
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("fraction of members")
     ax.legend(fontsize=8, loc="best")
-    return save_picture(fig, axes, f"{name}: {sub.sizes['member']} members",
-                        out / f"loads_{name}_ensemble.png")
+    return save_time_figure(fig, axes, f"{name}: {sub.sizes['member']} members",
+                            out / f"loads_{name}_ensemble.png")

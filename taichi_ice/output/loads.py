@@ -17,7 +17,8 @@ import xarray as xr
 
 from ..domain.keys import point_keys
 from ..loads.structures import FAILURE_MODES, LOCKIN_FLAGS, Structure
-from .points import PointSeries, hours_from_start, write_stations
+from .points import (PointSeries, hours_from_start, save_time_figure, time_panels,
+                     write_stations)
 
 ICE_VARS = ("thickness", "ice_thickness", "concentration", "u_ice", "v_ice", "ice_speed")
 
@@ -121,11 +122,8 @@ class StructureLoads:
 def loads_figure(ds: xr.Dataset, path: Path, title: str = "") -> Path:
     """The load series of one structure: force (and its components), the ice thickness
     and concentration, the ice speed and the failure mode."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     hours = hours_from_start(ds["time"].values)
-    fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.5), sharex=True, dpi=100)
+    fig, axes = time_panels(4, 8.5)
     axes[0].plot(hours, ds["force"] / 1e6, color="k", label="total")
     for k in [v for v in ds.data_vars if v.startswith("H_")]:
         axes[0].plot(hours, ds[k] / 1e6, lw=0.8, label=k)
@@ -149,9 +147,4 @@ def loads_figure(ds: xr.Dataset, path: Path, title: str = "") -> Path:
     axes[3].set_yticks(range(len(flags)))
     axes[3].set_yticklabels([f.replace("_", " ") for f in flags], fontsize=8)
     axes[3].set_ylabel("failure mode")
-    axes[3].set_xlabel("hours from the start")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return Path(path)
+    return Path(save_time_figure(fig, axes, title, path))

@@ -214,13 +214,31 @@ def hours_from_start(t: np.ndarray) -> np.ndarray:
     return np.asarray(t, float) / 3600.0
 
 
-def series_figure(ds: xr.Dataset, path: Path, title: str = "") -> Path:
-    """Fig. 6 of the paper: thickness, concentration, ice speed, sea level and current."""
+def time_panels(n: int, height: float):
+    """(figure, axes) of ``n`` stacked panels sharing a time axis, headless (Agg): the
+    layout of the point series', the loads' and the ensembles' pictures."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    return plt.subplots(n, 1, figsize=(7.5, height), sharex=True, dpi=100)
+
+
+def save_time_figure(fig, axes, title: str, path):
+    """Label the bottom panel's hours, title the figure, write it to ``path``, close it;
+    returns ``path``."""
+    import matplotlib.pyplot as plt
+    axes[-1].set_xlabel("hours from the start")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def series_figure(ds: xr.Dataset, path: Path, title: str = "") -> Path:
+    """Fig. 6 of the paper: thickness, concentration, ice speed, sea level and current."""
     hours = hours_from_start(ds["time"].values)
-    fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.5), sharex=True, dpi=100)
+    fig, axes = time_panels(4, 8.5)
     axes[0].plot(hours, ds["thickness"] * 100, label="mean thickness N h_i")
     axes[0].plot(hours, ds["ice_thickness"] * 100, "--", label="h_i")
     axes[0].axhspan(9, 13, color="0.85", zorder=0, label="observed 9-13 cm (paper)")
@@ -240,9 +258,4 @@ def series_figure(ds: xr.Dataset, path: Path, title: str = "") -> Path:
     axes[2].legend(fontsize=8, loc="best")
     axes[3].plot(hours, ds["ssh"], color="C4")
     axes[3].set_ylabel("sea level (m)")
-    axes[3].set_xlabel("hours from the start")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_time_figure(fig, axes, title, path)
