@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import textwrap
 
+from ..schema import STRUCTURE
+
 HEADER = """# Case keys
 
 Every key of a case file, as `taichi_ice.config` checks it: its unit, default and allowed
@@ -28,7 +30,6 @@ def _default(key) -> str:
 
 
 def _rows(schema):
-    from ..schema import STRUCTURE
     for section, keys in [*schema.items(), ("structure", STRUCTURE)]:
         for name, key in keys.items():
             yield f"{section}.{name}", key
@@ -41,14 +42,12 @@ those of `[physics]`.
 """
 
 
-def markdown(schema, structure=None) -> str:
+def markdown(schema) -> str:
     """The reference as Markdown: a table per section, then the ``[[structure]]`` keys
-    (``structure``: default :data:`taichi_ice.schema.STRUCTURE`)."""
-    from ..schema import STRUCTURE
+    (:data:`taichi_ice.schema.STRUCTURE`)."""
     out = [HEADER]
     tables = [(f"[{s}]", s, keys, "") for s, keys in schema.items()]
-    tables.append(("[[structure]]", "structure", STRUCTURE if structure is None
-                   else structure, STRUCTURE_NOTE))
+    tables.append(("[[structure]]", "structure", STRUCTURE, STRUCTURE_NOTE))
     for title, section, keys, note in tables:
         out.append(f"\n## {title}\n" + note)
         out.append("| key | unit | default | allowed | meaning |")
