@@ -175,7 +175,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                              "toward +x"),
         "file": Key(str, "", doc="wind from a file (path relative to the case file): a CSV "
                                  "series time, speed, direction (uniform in space) or a NetCDF "
-                                 "u, v on (time, y, x) or (time, lat, lon)"),
+                                 "u, v on any CF grid (1-D or 2-D lon/lat, x/y with a "
+                                 "grid_mapping, the model's own x/y), turned to the model's "
+                                 "x/y; see docs/forcing.md"),
         "scale": Key(float, 1.0, "1", lo=0.0, hi=10.0,
                      doc="factor on the wind of any kind or file (ensembles: an uncertain "
                          "wind strength)"),
@@ -195,6 +197,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
                          doc="oceanographic: where the current flows to; 90 = toward +x"),
         "file": Key(str, "", doc="gridded NetCDF current u, v (path relative to the case file); "
                                  "with tide.enabled the tide model gives the current instead"),
+    },
+    "forcing": {
+        "fill_distance": Key(float, 2.0, "cells", lo=0.0, hi=100.0,
+                             doc="wind.file, current.file: a water face whose surrounding "
+                                 "nodes of the file are all land (NaN or _FillValue in "
+                                 "every record: a CMEMS current's coast) takes the file's "
+                                 "nearest water node within this distance, in model cells "
+                                 "(the larger of grid.dx, grid.dy); farther, the run is "
+                                 "refused; 0: never"),
     },
     "ocean": {
         "depth": _pos("m", 20.0, "uniform still-water depth of a basin (tide model, "

@@ -251,9 +251,9 @@ class Model:
     def _forcing_sources(self, cfg: dict) -> None:
         """The wind and current sources of the case, started (set where they are steady)."""
         self.wind = sources.make_wind(cfg, self.start, self.face_positions, self.domain,
-                                      self._launch)
+                                      self._launch, face_water=self.face_water)
         self.current = sources.make_current(cfg, self.grid, self.start, self.face_positions,
-                                            self.domain)
+                                            self.domain, face_water=self.face_water)
         self.wind.start(self.grid)
         self.current.start(self.grid)
 
@@ -271,6 +271,19 @@ class Model:
         xf, yc = np.arange(g.nx + 1) * g.dx, (np.arange(g.ny) + 0.5) * g.dy
         xc, yf = (np.arange(g.nx) + 0.5) * g.dx, np.arange(g.ny + 1) * g.dy
         return self._file_points(xf, yc), self._file_points(xc, yf)
+
+    def face_water(self):
+        """(x-faces (nx + 1, ny), y-faces (nx, ny + 1)): True where a face touches a water
+        cell -- the faces whose forcing the ice can feel."""
+        water = self.land_mask == 0
+        nx, ny = water.shape
+        wu = np.zeros((nx + 1, ny), bool)
+        wv = np.zeros((nx, ny + 1), bool)
+        wu[:-1] |= water
+        wu[1:] |= water
+        wv[:, :-1] |= water
+        wv[:, 1:] |= water
+        return wu, wv
 
     def cell_positions(self):
         """Cell centres (nx, ny) in the input files' coordinates."""

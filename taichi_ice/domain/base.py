@@ -25,7 +25,8 @@ class Domain:
     points: ``"xy"`` metres or ``"lonlat"`` degrees); ``grid_mapping`` (the CF grid-mapping
     variable's name, or None); ``lonlat_2d`` (2-D ``lon``, ``lat`` static fields are
     the fields' coordinates); ``eastward`` (vector components are eastward/northward);
-    ``gridded_forcing`` (NetCDF wind and current files allowed); ``plane_maps`` (thickness
+    ``plane_crs`` (the CRS of an ``"xy"`` plane on the Earth, for input files on other
+    grids; None: a basin, a plane of its own); ``plane_maps`` (thickness
     frames on the x-y plane) and ``lonlat_maps`` (ice maps in degrees).
     """
 
@@ -37,7 +38,7 @@ class Domain:
     grid_mapping = None
     lonlat_2d = False
     eastward = False
-    gridded_forcing = True
+    plane_crs = None
     plane_maps = True
     lonlat_maps = False
 
@@ -216,7 +217,7 @@ class ArcticDomain(_Geographic):
     kind = "arctic"
     grid_mapping = "crs"
     lonlat_2d = True
-    gridded_forcing = False
+    plane_crs = "EPSG:3413"
 
     @staticmethod
     def build_geography(cfg: dict):

@@ -15,6 +15,7 @@ file, the case key and what is allowed.
 from __future__ import annotations
 
 from datetime import datetime
+import math
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from .units import (SPEED_LIMIT, THICKNESS_LIMIT, _FRACTION_UNITS, _LAT_UNITS,
                     _LENGTH_ALLOWED, _LON_UNITS, _METRE_UNITS, _SPEED_ALLOWED, _SPEED_UNITS,
                     _THICKNESS_UNITS, _aware, _bracket, _decode_times, _fail, _needed_records,
                     _norm_unit, _units_converter, _when, _why, unit_converter)
+from .regrid import EARTH_RADIUS, ModelFrame, RegularGrid, source_grid, unit_vectors
 
 __all__ = ["GriddedForcing", "read_vector_netcdf", "read_ice_netcdf"]
 
@@ -259,24 +261,97 @@ def _locate(path, key, xa: _Axis, ya: _Axis, px, py, lonlat: bool):
     return idx, w, px.shape
 
 
-def _node(xa: _Axis, ya: _Axis, flat: int) -> str:
-    j, i = divmod(int(flat), xa.values.size)
-    return (f"{xa.label}={xa.values[i]:.9g} {xa.unit}, {ya.label}={ya.values[j]:.9g} "
-            f"{ya.unit}")
-
-
 class _Prepared:
-    __slots__ = ("component", "idx", "w", "shape", "cache")
+    """One set of target points: window-local corner nodes, weights and the turning."""
+    __slots__ = ("component", "idx", "w", "turn", "comps", "active", "shape", "cache")
 
-    def __init__(self, component, idx, w, shape):
-        self.component, self.idx, self.w, self.shape = component, idx, w, shape
+    def __init__(self, component, idx, w, turn, comps, active, shape):
+        self.component, self.idx, self.w, self.turn = component, idx, w, turn
+        self.comps, self.active, self.shape = comps, active, shape
         self.cache: dict[int, np.ndarray] = {}
 
 
-class GriddedForcing:
-    """A gridded vector field (u, v in m/s), bilinear in space and linear in time.
+class _Window:
+    """The rows and columns of the file a run reads: rows [r0, r1), and the columns as one
+    or two slices (two across a periodic grid's seam); ``local`` maps file (row, col) to
+    the flat index in the window's (rows, cols) array."""
 
-    Use :meth:`prepare` once per set of target points, then :meth:`at` every step.
+    def __init__(self, shape, rows, cols, margin: int, periodic: bool):
+        ny, nx = shape
+        self.r0 = max(0, int(rows.min()) - margin)
+        self.r1 = min(ny, int(rows.max()) + 1 + margin)
+        used = np.unique(cols)
+        if periodic and used.size > 1:      # the shortest arc of columns holding them all
+            gaps = np.diff(np.append(used, used[0] + nx))
+            k = int(np.argmax(gaps))
+            c0 = int(used[(k + 1) % used.size])
+            width = nx - int(gaps[k]) + 1 + 2 * margin
+            c0 -= margin
+            if width >= nx:
+                self.cols = [(0, nx)]
+            else:
+                c0 %= nx
+                self.cols = [(c0, min(nx, c0 + width))]
+                if c0 + width > nx:
+                    self.cols.append((0, c0 + width - nx))
+        else:
+            self.cols = [(max(0, int(used.min()) - margin),
+                          min(nx, int(used.max()) + 1 + margin))]
+        self.nx = nx
+        self.width = sum(b - a for a, b in self.cols)
+        self._colmap = np.full(nx, -1)
+        at = 0
+        for a, b in self.cols:
+            self._colmap[a:b] = np.arange(at, at + b - a)
+            at += b - a
+
+    @property
+    def size(self) -> int:
+        return (self.r1 - self.r0) * self.width
+
+    def holds(self, rows, cols) -> bool:
+        return bool(rows.min() >= self.r0 and rows.max() < self.r1
+                    and (self._colmap[cols] >= 0).all())
+
+    def local(self, rows, cols):
+        return (rows - self.r0) * self.width + self._colmap[cols]
+
+    def file_nodes(self):
+        """File (rows, cols) of the window's flat nodes."""
+        cols = np.concatenate([np.arange(a, b) for a, b in self.cols])
+        R, C = np.meshgrid(np.arange(self.r0, self.r1), cols, indexing="ij")
+        return R.ravel(), C.ravel()
+
+
+class _Component:
+    """One component variable read lazily: records by their index among those kept."""
+
+    def __init__(self, var, tdim, squeeze, convert, records, dims):
+        self.var = var.isel(squeeze) if squeeze else var
+        self.tdim, self.convert, self.records, self.dims = tdim, convert, records, dims
+
+    def read(self, k0: int, k1: int, win: _Window) -> np.ndarray:
+        """Records [k0, k1) over the window, m/s, (k, rows, cols); NaN kept."""
+        ydim, xdim = self.dims
+        parts = []
+        for a, b in win.cols:
+            sel = {ydim: slice(win.r0, win.r1), xdim: slice(a, b)}
+            if self.tdim is None:
+                part = self.var.isel(sel).transpose(ydim, xdim).values[None]
+            else:
+                sel[self.tdim] = slice(self.records.start + k0, self.records.start + k1)
+                part = self.var.isel(sel).transpose(self.tdim, ydim, xdim).values
+            parts.append(np.asarray(part, dtype=np.float64))
+        return self.convert(np.concatenate(parts, axis=2) if len(parts) > 1 else parts[0])
+
+
+class GriddedForcing:
+    """A gridded vector field (u, v in m/s) on the model's points: bilinear in space on
+    the file's grid, turned into the model's frame, linear in time.
+
+    Use :meth:`prepare` once per set of target points, then :meth:`at` every step.  The
+    file stays open: records are read as :meth:`at` needs them, only the window of rows and
+    columns the prepared points use, and at most the two around the time asked are kept.
 
     Attributes
     ----------
@@ -288,34 +363,107 @@ class GriddedForcing:
     kind : str
         ``"wind"`` or ``"current"``.
     coords : str
-        ``"xy"`` (metres) or ``"lonlat"`` (degrees).
+        The model's point coordinates, ``"xy"`` (metres) or ``"lonlat"`` (degrees).
     names : dict
         The file's variable names of the ``"u"`` and ``"v"`` components.
     extent : tuple
-        (x0, x1, y0, y1) of the file's grid, in its coordinates.
+        (x0, x1, y0, y1) of the file's grid, in its coordinates (lon/lat on a 2-D grid).
+    fill_distance : float
+        How far (model cells of side ``cell`` m) a point whose source nodes are all land
+        may take the nearest source water from.
     """
 
-    def __init__(self, *, source, key, kind, coords, names, times, u, v, xaxis, yaxis,
-                 start=None):
+    def __init__(self, *, source, key, kind, names, times, grid, components, frame,
+                 start=None, fill_distance=0.0, cell=None, handle=None):
         self.source = str(source)
         self.key = key
         self.kind = kind
-        self.coords = coords
+        self.frame = frame
+        self.coords = frame.coords
         self.names = dict(names)
         self.times = np.asarray(times, dtype=float)
         self._t = self.times.tolist()
-        self._data = {"u": u.reshape(u.shape[0], -1), "v": v.reshape(v.shape[0], -1)}
-        self._x, self._y = xaxis, yaxis
+        self.grid = grid
+        self._comp = components
         self._start = start
+        self.fill_distance, self.cell = float(fill_distance), cell
+        self._handle = handle
         self._prepared: dict[str, _Prepared] = {}
-        self.extent = (xaxis.values[0], xaxis.values[-1], yaxis.values[0], yaxis.values[-1])
+        self._window = None
+        self._scan: dict = {}
+        self._raw: dict[int, dict] = {}
+        if isinstance(grid, RegularGrid):
+            self.extent = (grid.x.sorted[0], grid.x.sorted[-1], grid.y.sorted[0],
+                           grid.y.sorted[-1])
+        else:
+            self.extent = (grid.lon.min(), grid.lon.max(), grid.lat.min(), grid.lat.max())
 
     @property
     def steady(self) -> bool:
         """True for a single record (the same field at all times)."""
         return len(self._t) == 1
 
-    def prepare(self, name: str, px, py, component: str | None = None) -> None:
+    def close(self) -> None:
+        """Close the file (records already read stay usable)."""
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None
+
+    # --- the window and its values over the run ---------------------------------------
+    def _scanned(self, rows, cols, comps, margin):
+        """The window holding ``rows``, ``cols`` and each component's per-node record of
+        the run's records over it: (window, {comp: stats}); read in blocks of records."""
+        win = self._window
+        if win is None or not win.holds(rows, cols):
+            if win is not None:                 # the union of the old and the new
+                r, c = win.file_nodes()
+                rows, cols = np.concatenate([rows.ravel(), r]), np.concatenate([cols.ravel(), c])
+            win = _Window(self.grid.shape, rows, cols, margin, self.grid.periodic)
+            self._window, self._scan, self._raw = win, {}, {}
+        todo = [c for c in comps if c not in self._scan]
+        if todo:
+            nrec = len(self._t)
+            block = max(1, int(2 ** 23 // max(1, win.size)))       # ~64 MB of float64
+            limit = SPEED_LIMIT[self.kind]
+            for c in todo:
+                nan_count = np.zeros(win.size, np.int64)
+                first_nan = np.full(win.size, -1)
+                bad_rec = np.full(win.size, -1)
+                bad_val = np.zeros(win.size)
+                for k0 in range(0, nrec, block):
+                    k1 = min(nrec, k0 + block)
+                    data = self._comp[c].read(k0, k1, win).reshape(k1 - k0, -1)
+                    nan = np.isnan(data)
+                    nan_count += nan.sum(axis=0)
+                    new = (first_nan < 0) & nan.any(axis=0)
+                    first_nan[new] = k0 + np.argmax(nan[:, new], axis=0)
+                    bad = ~nan & ~(np.abs(data) <= limit)
+                    new = (bad_rec < 0) & bad.any(axis=0)
+                    kk = np.argmax(bad[:, new], axis=0)
+                    bad_rec[new] = k0 + kk
+                    bad_val[new] = data[kk, np.flatnonzero(new)]
+                self._scan[c] = (nan_count, first_nan, bad_rec, bad_val)
+        return win
+
+    def _refuse_node(self, c, node, rec, value, point, win):
+        r, col = win.file_nodes()
+        when = "steady field" if self.steady else f"time {_when(self._t[rec], self._start)}"
+        limit = SPEED_LIMIT[self.kind]
+        raise _fail(self.source, self.key, f"variable '{self.names[c]}' = {value:.6g} m/s at "
+                    f"{when}, grid node ({self.grid.describe(r[node], col[node])}), needed by "
+                    f"point {point}; allowed: finite values within +-{limit:g} m/s around "
+                    "every model point (NaN or _FillValue in every record: land)")
+
+    def _place(self, a, b) -> str:
+        if self.coords == "lonlat":
+            return f"lon={a:.9g} deg, lat={b:.9g} deg"
+        text = f"x={a:.9g} m, y={b:.9g} m"
+        if self.frame.crs is not None:
+            lon, lat = self.frame.lonlat(a, b)
+            text += f"; lon={float(lon):.6g} deg, lat={float(lat):.6g} deg"
+        return text
+
+    def prepare(self, name: str, px, py, component: str | None = None, water=None) -> None:
         """Precompute the interpolation of one component to a set of points.
 
         Parameters
@@ -323,46 +471,152 @@ class GriddedForcing:
         name : str
             Label under which :meth:`at` finds these points (e.g. ``"u"``).
         px, py : array_like
-            Point coordinates, of one shape, in the file's coordinates: metres, or
-            degrees longitude/latitude.
+            Point coordinates, of one shape, in the model's coordinates (:attr:`coords`:
+            metres, or degrees longitude/latitude).
         component : {"u", "v"}, optional
-            The component wanted at these points; defaults to ``name`` when that is
-            ``"u"`` or ``"v"``.
+            The component wanted at these points (in the model's x/y frame); defaults to
+            ``name`` when that is ``"u"`` or ``"v"``.
+        water : array_like of bool, optional
+            The points that need a value (the others get 0); default all.
 
         Raises
         ------
         ConfigError
-            A point outside the file's grid, or a NaN/Inf among the grid values any point
-            needs over the records kept.
+            A point outside the file's grid; a NaN among the grid values a point needs
+            that is not NaN in every record (land is), an Inf, or a speed beyond the
+            limit; a point whose source nodes are all land and whose nearest source water
+            is farther than :attr:`fill_distance`.
         """
         if component is None:
             component = name
         if component not in ("u", "v"):
             raise ValueError(f"component must be 'u' or 'v', not {component!r}")
-        idx, w, shape = _locate(self.source, self.key, self._x, self._y, px, py,
-                                self.coords == "lonlat")
-        data = self._data[component]
-        used = np.unique(idx)
-        limit = SPEED_LIMIT[self.kind]
-        for k in range(data.shape[0]):
-            vals = data[k, used]
-            good = np.abs(vals) <= limit            # False for NaN too
-            if not good.all():
-                node = int(used[np.flatnonzero(~good)[0]])
-                point = int(np.flatnonzero((idx == node).any(axis=0))[0])
-                when = "steady field" if self.steady else \
-                    f"time {_when(self._t[k], self._start)}"
-                where = _node(self._x, self._y, node)
-                raise _fail(self.source, self.key, f"variable '{self.names[component]}' = "
-                            f"{data[k, node]:.6g} m/s at {when}, grid node ({where}), needed by "
-                            f"point {point}; allowed: finite values within +-{limit:g} m/s "
-                            "around every model point")
-        self._prepared[name] = _Prepared(component, idx, w, shape)
+        px = np.asarray(px, dtype=np.float64)
+        py = np.asarray(py, dtype=np.float64)
+        if px.shape != py.shape:
+            raise ValueError(f"px and py differ in shape: {px.shape} and {py.shape}")
+        shape = px.shape
+        active = (np.ones(px.size, bool) if water is None
+                  else np.asarray(water, bool).ravel().copy())
+        ax, ay = px.ravel()[active], py.ravel()[active]
+        points = np.flatnonzero(active)
+        grid = self.grid
+        rows, cols, w = grid.locate(self.source, self.key, self.frame, ax, ay)
+        s = grid.grid_angle(self.frame, ax, ay, rows, cols, w)
+        turns = s is not None or grid.node_angle() is not None
+        comps = ("u", "v") if turns else (component,)
+        turn = None
+        if turns:
+            turn = (0.0 if s is None else s) - self.frame.angle(ax, ay)
+        # how many source nodes a fill may reach beyond the corners
+        margin = 1
+        if self.cell and self.fill_distance > 0 and rows.size:
+            pos0, pos1 = grid.positions(rows[0], cols[0]), grid.positions(rows[3], cols[3])
+            step = np.median(np.linalg.norm(pos1 - pos0, axis=-1)) / math.sqrt(2.0)
+            if step > 0:
+                margin = min(1000, int(math.ceil(self.fill_distance * self.cell / step)) + 1)
+        win = self._scanned(rows, cols, comps, margin)
+        idx = win.local(rows, cols)
+        nrec = len(self._t)
+        land = np.zeros(win.size, bool)
+        for c in comps:
+            nan_count, first_nan, bad_rec, bad_val = self._scan[c]
+            land |= nan_count == nrec
+        for c in comps:                                   # the nodes points need, checked
+            nan_count, first_nan, bad_rec, bad_val = self._scan[c]
+            hole = (nan_count > 0) & ~land
+            broken = (hole | (bad_rec >= 0))[idx] & ~land[idx]
+            if broken.any():
+                m = int(np.flatnonzero(broken.any(axis=0))[0])
+                node = int(idx[np.flatnonzero(broken[:, m])[0], m])
+                if hole[node] and (bad_rec[node] < 0 or first_nan[node] < bad_rec[node]):
+                    self._refuse_node(c, node, int(first_nan[node]), float("nan"),
+                                      int(points[m]), win)
+                self._refuse_node(c, node, int(bad_rec[node]), float(bad_val[node]),
+                                  int(points[m]), win)
+        wl = np.where(land[idx], 0.0, w)
+        total = wl.sum(axis=0)
+        wet = ~land[idx]
+        some = wet.any(axis=0)
+        zero = some & (total <= 0.0)       # on a land node, its water neighbours weightless
+        wl[:, zero] = wet[:, zero]
+        total[zero] = wet[:, zero].sum(axis=0)
+        wl[:, some] /= total[some]
+        dry = np.flatnonzero(~some)
+        if dry.size:
+            self._fill(dry, idx, wl, rows, cols, land, win, ax, ay, points, comps)
+        self._prepared[name] = _Prepared(component, idx, wl, turn, comps, active, shape)
+
+    def _fill(self, dry, idx, wl, rows, cols, land, win, ax, ay, points, comps):
+        """Points with only land around them take the nearest source water node."""
+        from scipy.spatial import cKDTree
+        r, c = win.file_nodes()
+        wet_nodes = np.flatnonzero(~land)
+        name = self.names[comps[0]]
+        where = lambda m: self._place(ax[m], ay[m])          # noqa: E731
+        if not wet_nodes.size:
+            m = int(dry[0])
+            raise _fail(self.source, self.key, f"variable '{name}' is NaN (land) at every "
+                        f"node near point {int(points[m])} ({where(m)}); allowed: water "
+                        f"within forcing.fill_distance = {self.fill_distance:g} model cells")
+        pos = self.grid.positions(r[wet_nodes], c[wet_nodes])
+        here = self._point_positions(ax[dry], ay[dry])
+        dist, near = cKDTree(pos).query(here)
+        cells = dist / self.cell if self.cell else np.full(dist.shape, np.inf)
+        far = ~(cells <= self.fill_distance)
+        if far.any():
+            k = int(np.flatnonzero(far)[0])
+            m = int(dry[k])
+            node = int(wet_nodes[near[k]])
+            howfar = (f"{cells[k]:.3g} model cells" if self.cell else
+                      f"{dist[k]:.6g} m (no fill on this grid)")
+            raise _fail(self.source, self.key, f"variable '{name}' is NaN (land) at every "
+                        f"source node around point {int(points[m])} ({where(m)}) and the "
+                        f"nearest water node ({self.grid.describe(r[node], c[node])}) is "
+                        f"{howfar} away; allowed: forcing.fill_distance = "
+                        f"{self.fill_distance:g} model cells")
+        idx[:, dry] = wet_nodes[near][None, :]
+        wl[:, dry] = 0.0
+        wl[0, dry] = 1.0
+
+    def _point_positions(self, a, b):
+        """Positions of model points for distances to nodes (:meth:`SourceGrid.positions`)."""
+        if self.grid.geographic:
+            return EARTH_RADIUS * unit_vectors(*self.frame.lonlat(a, b))
+        return np.stack([a, b], axis=-1)
+
+    def _records(self, k: int) -> dict:
+        raw = self._raw.get(k)
+        if raw is None:
+            raw = {}
+            node = self.grid.node_angle()
+            for c in ("u", "v"):
+                if any(c in p.comps for p in self._prepared.values()):
+                    data = self._comp[c].read(k, k + 1, self._window)[0].ravel()
+                    raw[c] = np.where(np.isnan(data), 0.0, data)
+            if node is not None:                 # the grid's own x/y -> east/north
+                r, c = self._window.file_nodes()
+                a = node[r, c]
+                u, v = raw["u"], raw["v"]
+                raw["u"], raw["v"] = u * np.cos(a) - v * np.sin(a), u * np.sin(a) + v * np.cos(a)
+            self._raw[k] = raw
+            for old in [j for j in self._raw if abs(j - k) > 1]:
+                del self._raw[old]
+        return raw
 
     def _record(self, p: _Prepared, k: int) -> np.ndarray:
         vals = p.cache.get(k)
         if vals is None:
-            vals = np.einsum("ij,ij->j", self._data[p.component][k][p.idx], p.w)
+            raw = self._records(k)
+            got = {c: np.einsum("ij,ij->j", raw[c][p.idx], p.w) for c in p.comps}
+            if p.turn is None:
+                part = got[p.component]
+            elif p.component == "u":
+                part = got["u"] * np.cos(p.turn) - got["v"] * np.sin(p.turn)
+            else:
+                part = got["u"] * np.sin(p.turn) + got["v"] * np.cos(p.turn)
+            vals = np.zeros(p.active.size)
+            vals[p.active] = part
             p.cache[k] = vals
         return vals
 
@@ -398,34 +652,33 @@ def _check_mode(kind, coords):
 
 
 def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, duration: float,
-                       coords: str) -> GriddedForcing:
-    """Read a gridded wind or current field from NetCDF.
+                       coords: str, crs=None, fill_distance: float = 0.0,
+                       cell: float | None = None) -> GriddedForcing:
+    """Open a gridded wind or current file for the run (records are read as needed).
 
     Parameters
     ----------
     path : str or Path
-        NetCDF file with u and v components on dims (time, y, x) -- 1-D coordinates x, y
-        in a length unit -- or (time, lat, lon) in degrees; without a time dim (or with one record)
-        the field is steady.  Coordinates may descend.  Components are found by CF
-        standard_name (``eastward_wind``/``northward_wind``, ``x_wind``/``y_wind``;
+        NetCDF file with u and v components on dims (time, <grid y>, <grid x>); without a
+        time dim (or with one record) the field is steady; other dimensions must have
+        length 1 (a depth of one level, say).  The grid (:func:`.regrid.source_grid`) is
+        1-D ``x``/``y`` in a length unit (the model's own plane: a basin's, or the
+        Arctic's EPSG:3413 without a ``grid_mapping``; with one, any projected CRS pyproj
+        reads from CF), 1-D ``lon``/``lat`` in degrees (either longitude convention,
+        ascending or descending, periodic when it goes round the Earth), or 2-D
+        ``lon``/``lat`` (curvilinear).  Components are found by CF standard_name
+        (``eastward_wind``/``northward_wind``, ``x_wind``/``y_wind``;
         ``eastward_sea_water_velocity``/..., ``sea_water_x_velocity``/...) or by name
-        (wind: u/v, uas/vas, u10/v10; current: u/v, uo/vo, water_u/water_v); units any
-        UDUNITS speed (m/s, ``cm s-1``, ``km/h``, knots, ...; ``ms-1`` is m/s), x and y
-        any UDUNITS length (m, km, ...).  Time is CF ``<unit> since <date>`` or a plain
-        time since the run start, the unit any UDUNITS time of fixed length (``ms``, s,
-        minutes, hours, days, ...; months and years are refused, their length depends on
-        the calendar).  Calendars standard, gregorian and proleptic_gregorian are real
-        time; julian, noleap/365_day, all_leap/366_day and 360_day are put on the run's
-        clock (the real calendar from ``start``) by their date labels: a record of
-        2005-03-01 00:00 in any calendar is at 2005-03-01 00:00 UTC (like xarray's
-        ``convert_calendar(align_on="date")``).  A record dated where the real calendar
-        has no such day (360_day's Feb 30, all_leap's Feb 29 of a common year, julian's
-        1900-02-29) is an error only when the run needs it -- when it lies among the
-        records from the last at or before the run start to the first at or after its
-        end, or is the nearest record beyond the real-dated ones where those stop short
-        of the run -- and is otherwise left out with the other records the run does not
-        need.  The records kept must increase strictly and cover the run.  Other
-        dimensions must have length 1.
+        (wind: u/v, uas/vas, u10/v10; current: u/v, uo/vo, water_u/water_v).  Their
+        frame: eastward/northward on a longitude/latitude grid or by standard name; the
+        grid's own x/y on a projected grid, or on a 2-D grid with x_* standard names or an
+        angle variable (``angle``/``ANGLE``, radians or degrees, the bearing of the grid's
+        x axis from east); they are turned into the model's x/y.  NaN and _FillValue in
+        every record the run needs are land (left out of the interpolation); units any
+        UDUNITS speed (m/s, ``cm s-1``, ``km/h``, knots, ...; ``ms-1`` is m/s).  Times
+        are CF ``<unit> since <date>`` or a plain time since the run start, decoded as
+        :func:`taichi_ice.forcing.units._decode_times` does (calendars by their date
+        labels); the records kept must increase strictly and cover the run.
     key : str
         The case key naming the file, for messages.
     kind : {"wind", "current"}
@@ -434,12 +687,20 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     duration : float
         Run length in s; a field of several records must cover [0, duration].
     coords : {"xy", "lonlat"}
-        The model grid's coordinates; the file's must match.
+        The model's point coordinates.
+    crs : optional
+        The CRS of an ``"xy"`` model plane on the Earth (the Arctic's ``"EPSG:3413"``);
+        None for a basin (a plane of its own: the file must be on it).
+    fill_distance : float
+        Model cells (of side ``cell`` m) within which a point whose source nodes are all
+        land takes the nearest source water (``forcing.fill_distance``).
+    cell : float, optional
+        The model's cell side in m (None: no such fill).
 
     Returns
     -------
     GriddedForcing
-        Holding the records that cover the run.
+        Of the records that cover the run, the file open.
 
     Raises
     ------
@@ -448,13 +709,16 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     """
     _check_mode(kind, coords)
     start = _aware(start)
+    frame = ModelFrame(coords, crs)
     (uspec, vspec) = _VECTOR_VARS[kind]
     ds = _open(path, key)
-    with ds:
-        xa, ya = _axes(ds, path, key, coords)
+    try:
         what = "wind" if kind == "wind" else "sea water velocity"
         names = {"u": _find_var(ds, path, key, uspec, f"eastward {what}"),
                  "v": _find_var(ds, path, key, vspec, f"northward {what}")}
+        stdnames = [ds[n].attrs.get("standard_name") for n in names.values()]
+        grid = source_grid(ds, path, key, names, frame, stdnames)
+        ya, xa = (_DimLabel(d, lab) for d, lab in zip(grid.dims, ("y", "x")))
         layouts = {c: _layout(ds, path, key, n, xa, ya) for c, n in names.items()}
         tdim, tvar, _ = layouts["u"]
         vtdim = layouts["v"][0]
@@ -463,7 +727,7 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
                         f"different time dimensions ({tdim}, {vtdim})")
         to_ms = {c: _units_converter(path, key, ds[n], _SPEED_UNITS, _SPEED_ALLOWED,
                                      f"{c} component", "m/s") for c, n in names.items()}
-        records = None
+        records = slice(0, 1)
         if tdim is None:
             times = np.zeros(1)
         else:
@@ -473,11 +737,21 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
                             f"but dimension '{tdim}' has {ds[names['u']].sizes[tdim]}")
             records = _needed_records(path, key, times, missing, start, duration)
             times = times[records]
-        data = {c: to_ms[c](_load(path, key, ds[n], tdim, xa, ya, layouts[c][2], records))
-                for c, n in names.items()}
-    return GriddedForcing(source=path, key=key, kind=kind, coords=coords, names=names,
-                          times=times, u=data["u"], v=data["v"], xaxis=xa, yaxis=ya,
-                          start=start)
+        comps = {c: _Component(ds[n], tdim, layouts[c][2], to_ms[c], records, grid.dims)
+                 for c, n in names.items()}
+    except BaseException:
+        ds.close()
+        raise
+    return GriddedForcing(source=path, key=key, kind=kind, names=names, times=times,
+                          grid=grid, components=comps, frame=frame, start=start,
+                          fill_distance=fill_distance, cell=cell, handle=ds)
+
+
+class _DimLabel:
+    """A grid dimension as :func:`_layout` names it in messages."""
+
+    def __init__(self, dim, label):
+        self.dim, self.label = dim, label
 
 
 def _interp_finite(path, key, xa, ya, name, flat, idx, w, px, py) -> np.ndarray:

@@ -205,10 +205,12 @@ class NoForcing:
         pass
 
 
-def make_wind(cfg: dict, start, face_positions, domain, launch=_direct) -> Wind:
+def make_wind(cfg: dict, start, face_positions, domain, launch=_direct,
+              face_water=None) -> Wind:
     """The wind of a case: ``start`` its start (a datetime or None), ``face_positions()``
     the faces in the input files' coordinates, ``domain`` the case's
-    :class:`~taichi_ice.domain.base.Domain`."""
+    :class:`~taichi_ice.domain.base.Domain`, ``face_water()`` (x-faces, y-faces) True
+    where a face touches a water cell (None: every face)."""
     from .series import read_wind_csv
     w, duration = cfg["wind"], cfg["time"]["duration"]
     scale = w["scale"]
@@ -220,8 +222,8 @@ def make_wind(cfg: dict, start, face_positions, domain, launch=_direct) -> Wind:
     elif w["file"] and w["file"].lower().endswith((".csv", ".txt")):
         base = SeriesWind(read_wind_csv(w["file"], "wind.file", start, duration))
     elif w["file"]:
-        base = FieldWind(GriddedField(_gridded(cfg, "wind", start, face_positions, domain),
-                                      "wind"))
+        base = FieldWind(GriddedField(_gridded(cfg, "wind", start, face_positions, domain,
+                                               face_water), "wind"))
     else:
         base = SteadyWind(*wind_vector(w["speed"] * scale, w["direction"]))
     pert = None
@@ -230,7 +232,8 @@ def make_wind(cfg: dict, start, face_positions, domain, launch=_direct) -> Wind:
     return Wind(base, scale, pert, launch)
 
 
-def make_current(cfg: dict, grid, start, face_positions, domain) -> Current:
+def make_current(cfg: dict, grid, start, face_positions, domain,
+                 face_water=None) -> Current:
     """The ocean current of a case (arguments as :func:`make_wind`'s)."""
     c = cfg["current"]
     if c["kind"] == "gyre":
@@ -239,21 +242,25 @@ def make_current(cfg: dict, grid, start, face_positions, domain) -> Current:
         steady = current_vector(c["speed"], c["direction"])
     varying = None
     if c["file"]:
-        varying = GriddedField(_gridded(cfg, "current", start, face_positions, domain),
-                               "current")
+        varying = GriddedField(_gridded(cfg, "current", start, face_positions, domain,
+                                        face_water), "current")
     return Current(steady, varying)
 
 
-def _gridded(cfg: dict, key: str, start, face_positions, domain):
+def _gridded(cfg: dict, key: str, start, face_positions, domain, face_water=None):
+    """A wind or current file on the faces: read for the domain's points (in
+    ``domain.coords``, on the Earth through ``domain.plane_crs`` where it has one),
+    components turned to the model's x/y, land in the file filled within
+    ``forcing.fill_distance`` cells; ``face_water()`` the faces that need a value."""
     from .gridded import read_vector_netcdf
     path = cfg[key]["file"]
-    if not domain.gridded_forcing:
-        raise ConfigError(f"{path} ({key}.file): gridded forcing is not available for "
-                          f"domain.kind = {domain.kind!r}; allowed: a basin or lonlat "
-                          "domain (or a CSV wind series)")
+    g = cfg["grid"]
+    cell = max(g["dx"], g["dy"])
     data = read_vector_netcdf(path, f"{key}.file", key, start, cfg["time"]["duration"],
-                              domain.coords)
+                              domain.coords, crs=domain.plane_crs,
+                              fill_distance=cfg["forcing"]["fill_distance"], cell=cell)
     (ux, uy), (vx, vy) = face_positions()
-    data.prepare("u", ux, uy, "u")
-    data.prepare("v", vx, vy, "v")
+    wu, wv = face_water() if face_water is not None else (None, None)
+    data.prepare("u", ux, uy, "u", water=wu)
+    data.prepare("v", vx, vy, "v", water=wv)
     return data
