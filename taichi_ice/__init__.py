@@ -67,17 +67,20 @@ def _merged(overrides, extra: dict):
     return list(overrides or []) + [f"{k}={json.dumps(v)}" for k, v in extra.items()]
 
 
-def resume(run_dir, overrides=None, arch: str = "cpu", fp: str | None = None):
+def resume(run_dir, overrides=None, arch: str = "cpu", fp: str | None = None,
+           allow_changed_inputs: bool = False):
     """Continue the run in ``run_dir`` from its newest checkpoint to its ``time.duration``
     (``overrides=["time.duration=..."]`` extends it), as ``taichi-ice run --resume``;
     returns its :class:`taichi_ice.output.result.RunResult`.  ``fp`` defaults to the checkpoint's
-    precision."""
+    precision.  An input file changed since the run started is refused (a ConfigError)
+    unless ``allow_changed_inputs``."""
     from . import backend
     from .output import checkpoint
     from .driver.simulation import Simulation
     found = checkpoint.latest(run_dir)
     backend.init(arch, fp or found[1]["fp"])
-    return Simulation.resume(run_dir, overrides, found=found).run()
+    return Simulation.resume(run_dir, overrides, found=found,
+                             allow_changed_inputs=allow_changed_inputs).run()
 
 
 def open_run(run_dir, decode_times: bool = True):

@@ -190,6 +190,7 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
 
     if not cfg["case"]["name"]:
         cfg["case"]["name"] = stem
+    _check_name(src, cfg["case"]["name"])
     given = {(s, k) for s, t in raw.items() for k in t} | {(s, k) for s, k, _ in items}
     domain_keys.derive(src, cfg, given)            # a lonlat domain's extent in metres
     if cfg["grid"]["dy"] is None:
@@ -200,13 +201,37 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
         if value and check_files:
             path = Path(value).expanduser()
             path = path if path.is_absolute() else base / path
-            if not path.is_file():
+            try:
+                found = path.is_file()
+            except OSError as exc:          # e.g. a name over 255 bytes
+                raise ConfigError(f"{src}: key '{section}.{name}' = {value!r}: cannot be "
+                                  f"looked up ({exc.strerror or exc}); allowed: a path of "
+                                  "names of at most 255 bytes, relative to the case "
+                                  "file") from None
+            if not found:
                 raise ConfigError(f"{src}: key '{section}.{name}' = {value!r}: file not found "
                                   f"(looked for {path}); allowed: a path relative to the case file")
             cfg[section][name] = str(path)
     _check_consistency(src, cfg)
     cfg["structure"] = _check_structures(src, cfg, structures)
     return cfg
+
+
+NAME_BYTES = 255 - len("_ensemble")    # runs/<name>_ensemble/ is one file name
+
+
+def _check_name(src: str, name: str) -> None:
+    """``case.name`` names the default run directory, ``runs/<name>/``: a plain name, which
+    stays one directory entry under runs/ (``--out`` is the one way to write elsewhere)."""
+    if (not name or name in (".", "..") or "/" in name or "\\" in name
+            or any(ord(c) < 32 or ord(c) == 127 for c in name)):
+        raise ConfigError(f"{src}: key 'case.name' = {name!r}: not a plain name; allowed: a "
+                          "name without '/', '\\' or control characters, not '.' or '..' "
+                          "(--out chooses where a run writes)")
+    size = len(name.encode("utf-8", "surrogatepass"))
+    if size > NAME_BYTES:
+        raise ConfigError(f"{src}: key 'case.name' is {size} bytes long; allowed: at most "
+                          f"{NAME_BYTES} bytes (it names the run directory)")
 
 
 def _override_structures(tables, items: list):

@@ -55,6 +55,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--resume", metavar="RUN_DIR",
                      help="continue the run in RUN_DIR from its newest checkpoint, appending "
                           "to its outputs; --set time.duration=... extends a finished run")
+    run.add_argument("--allow-changed-inputs", action="store_true",
+                     help="with --resume: continue although an input file (wind.file, "
+                          "ice.file, ...) changed since the run started (refused otherwise)")
     run.add_argument("--deterministic", action="store_true",
                      help="bit-identical results across runs and CPU thread counts "
                           "(solver.deterministic = true)")
@@ -110,7 +113,8 @@ def _fail(message: str, code: int = EXIT_USAGE) -> int:
 
 def _cmd_run(args) -> int:
     from .. import backend
-    from .simulation import Simulation, check_run_dir
+    from ..output.rundir import check_path, check_run_dir
+    from .simulation import Simulation
     if args.threads is not None and args.threads < 1:
         return _fail(f"--threads {args.threads}: allowed: an integer >= 1")
     progress = sys.stderr.isatty() and not args.quiet
@@ -118,8 +122,12 @@ def _cmd_run(args) -> int:
         return _resume(args, progress)
     if args.case is None:
         return _fail("run: a case file or --resume RUN_DIR is required")
+    if args.allow_changed_inputs:
+        return _fail("--allow-changed-inputs: a new run reads its inputs as they are; "
+                     "allowed: with --resume RUN_DIR only")
     overrides = args.overrides + (["solver.deterministic=true"] if args.deterministic else [])
     try:
+        check_path(args.case, "case file")
         cfg = load_case(args.case, overrides)
     except ConfigError as exc:
         return _fail(str(exc))
@@ -153,8 +161,13 @@ def _cmd_run(args) -> int:
 def _resume(args, progress: bool) -> int:
     from .. import backend
     from ..output.checkpoint import CheckpointError, latest
-    from .simulation import RUN_MARKER, DirectoryLock, Simulation
+    from ..output.rundir import RUN_MARKER, DirectoryLock, check_path
+    from .simulation import Simulation
     run_dir = Path(args.resume)
+    try:
+        check_path(run_dir, "--resume")
+    except ConfigError as exc:
+        return _fail(str(exc))
     if args.case is not None or args.out is not None:
         return _fail("--resume RUN_DIR continues that run in place; allowed: no case file "
                      "and no --out with it")
@@ -166,7 +179,7 @@ def _resume(args, progress: bool) -> int:
     try:
         with DirectoryLock(run_dir):        # a run going there: say so first
             pass
-    except ConfigError as exc:
+    except ConfigError as exc:          # in use, or cannot be written (read-only)
         return _fail(f"--resume {exc}")
     try:
         found = latest(run_dir)
@@ -177,7 +190,8 @@ def _resume(args, progress: bool) -> int:
     except BackendError as exc:
         return _fail(str(exc))
     try:
-        sim = Simulation.resume(run_dir, args.overrides, progress=progress, found=found)
+        sim = Simulation.resume(run_dir, args.overrides, progress=progress, found=found,
+                                allow_changed_inputs=args.allow_changed_inputs)
     except (ConfigError, CheckpointError) as exc:
         return _fail(str(exc))
     except Exception as exc:  # noqa: BLE001 -- whatever the restart file holds: one line
@@ -189,10 +203,11 @@ def _resume(args, progress: bool) -> int:
 
 def _finish(sim, out: Path) -> int:
     from ..output.checkpoint import CheckpointError
+    from ..output.records import RecordsLost
     from .simulation import SimulationError
     try:
         sim.run()
-    except SimulationError as exc:
+    except (SimulationError, RecordsLost) as exc:
         return _fail(str(exc), EXIT_RUNTIME)
     except (CheckpointError, ConfigError) as exc:     # (ConfigError: --out in use)
         return _fail(str(exc))
@@ -216,7 +231,11 @@ def _cmd_ensemble(args) -> int:
     if args.scheduler is not None and args.workers is not None:
         return _fail("--workers starts a LocalCluster; allowed: --workers or --scheduler, "
                      "not both")
+    from ..output.rundir import check_path
     try:
+        check_path(args.case, "case file")
+        if args.ensemble_file is not None:
+            check_path(args.ensemble_file, "--ensemble")
         ens = load_ensemble(args.case, args.ensemble_file, args.members)
     except ConfigError as exc:
         return _fail(str(exc))
@@ -246,25 +265,41 @@ def _cmd_ensemble(args) -> int:
 
 def _cmd_render(args) -> int:
     from ..config import tomllib
-    from ..viz.render import load_particles, render_run
+    from ..output.rundir import DirectoryLock, check_path
     from ..output.result import open_fields, stream_paths
-    paths = stream_paths(Path(args.run_dir), "fields")
-    path = paths[0] if paths else Path(args.run_dir) / "fields.nc"
-    if not paths:
-        return _fail(f"{path}: not found, nor record files in records/; allowed: a run "
-                     "directory written by taichi-ice run")
+    run_dir = Path(args.run_dir)
+    path = run_dir / "fields.nc"
     try:
-        with open_fields(Path(args.run_dir), decode_times=False) as ds:
+        check_path(run_dir, "render")
+        paths = stream_paths(run_dir, "fields")
+        if not paths:
+            return _fail(f"{path}: not found, nor record files in records/; allowed: a run "
+                         "directory written by taichi-ice run")
+        path = paths[0]
+        with open_fields(run_dir, decode_times=False) as ds:
             ds = ds.load()
         cfg = load_case(tomllib.loads(ds.attrs["configuration"]), check_files=False)
-    except (OSError, KeyError, ValueError) as exc:
-        return _fail(f"{path}: not a taichi_ice output file ({exc})")
+    except ConfigError as exc:
+        return _fail(str(exc))
+    except (OSError, KeyError, ValueError, RuntimeError) as exc:
+        msg = " ".join(str(exc).split())[:300]
+        return _fail(f"{path}: not a taichi_ice output file ({type(exc).__name__}: {msg}); "
+                     "allowed: a run directory written by taichi-ice run")
+    try:
+        with DirectoryLock(run_dir, "render"):      # no run writing there meanwhile
+            return _render_held(args, run_dir, ds, cfg)
+    except ConfigError as exc:          # in use, or cannot be written (read-only)
+        return _fail(f"render {exc}")
+
+
+def _render_held(args, run_dir: Path, ds, cfg: dict) -> int:
     from .. import backend
+    from ..viz.render import load_particles, render_run
     try:
         backend.init(args.arch)
     except BackendError as exc:
         return _fail(str(exc))
-    ppath, particles = Path(args.run_dir) / "particles.nc", None
+    ppath, particles = run_dir / "particles.nc", None
     if ppath.is_file():
         try:
             particles = load_particles(ppath)
@@ -272,7 +307,12 @@ def _cmd_render(args) -> int:
             msg = " ".join(str(exc).split())[:300]
             return _fail(f"{ppath}: unreadable; expected a particles.nc written by "
                          f"taichi-ice run ({type(exc).__name__}: {msg})")
-    for p in render_run(ds, cfg, Path(args.run_dir), particles):
+    try:
+        drawn = render_run(ds, cfg, run_dir, particles)
+    except OSError as exc:
+        return _fail(f"render {run_dir}: cannot write its pictures ({exc.strerror or exc})",
+                     EXIT_RUNTIME)
+    for p in drawn:
         print(p)
     return 0
 

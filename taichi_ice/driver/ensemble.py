@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import SCHEMA, ConfigError, load_case, structure_key
+from ..output.rundir import DirectoryLock, check_own_dir
 from .members import (Ensemble, EnsembleError, Member, load_ensemble, members_of,
                       write_perturbations)
 from .worker import (TIME_DIMS, _member_dataset, _one_line, _seconds, _write_json,
@@ -56,7 +57,6 @@ class Result:
 
 
 def check_out_dir(out: Path) -> None:
-    from .simulation import check_own_dir
     check_own_dir(out, MARKER, "ensemble")
 
 
@@ -106,11 +106,22 @@ def run_ensemble(ens: Ensemble, out: str | Path, scheduler: str | None = None,
     retries : Dask retries of a member whose task raised (a worker that dies has its
         member rescheduled by the scheduler in any case).
     echo : callable for one-line messages (the dashboard address); default: stderr.
+
+    The ensemble holds its directory (:class:`~taichi_ice.output.rundir.DirectoryLock`)
+    while it runs: a second ensemble into the same ``out`` is refused with one line.
     """
+    out = Path(out)
+    check_out_dir(out)                          # before the lock: nothing made in a refused one
+    with DirectoryLock(out, "ensemble"):
+        return _run_held(ens, out, scheduler, workers, arch, fp, threads, progress,
+                         dashboard, retries, echo)
+
+
+def _run_held(ens: Ensemble, out: Path, scheduler, workers, arch, fp, threads, progress,
+              dashboard, retries, echo) -> Result:
+    """:func:`run_ensemble` once it holds ``out``."""
     from .. import backend
     echo = echo or (lambda s: print(s, file=sys.stderr, flush=True))
-    out = Path(out)
-    check_out_dir(out)
     fp = fp or backend.default_fp(arch)
     members = members_of(ens)
     dirs = [out / "members" / ens.label(m.index) for m in members]

@@ -23,94 +23,13 @@ from ..output.fields import (FieldSeries, TrackSeries, grid_snapshot, particles_
                              solver_record, write_particles, write_summary)
 from ..output.result import RunResult, decoded, open_run
 from ..output.variables import field_names, global_attrs
+from ..output.rundir import (LOCK, RUN_MARKER, DirectoryLock, check_inputs,  # noqa: F401
+                             check_own_dir, check_run_dir, claim, record_inputs)
 from .schedules import Callback, Interval, StepInterval
 
 
 class SimulationError(RuntimeError):
     """The run stopped on a non-finite state; the message is one line."""
-
-
-RUN_MARKER = ".taichi_ice_run"      # marks a run directory: --out may overwrite only these
-LOCK = ".taichi_ice_lock"           # held (flock) by the run writing the directory
-
-
-class DirectoryLock:
-    """An advisory lock on a run directory (``flock`` on :data:`LOCK` in it), held by
-    the one run that writes there: a second run -- into the same ``--out``, or a
-    ``--resume`` of it -- is refused with one line naming the holder, before it touches
-    anything.  The system drops the lock when its process ends, however it ends (SIGKILL
-    included), so a stale file holds nothing.  Taken again by the same process, it
-    counts (:func:`taichi_ice.run` holds it while it writes in-memory inputs)."""
-
-    _held: dict = {}                # resolved directory -> [fd, count]
-
-    def __init__(self, out: Path):
-        self.out = Path(out)
-        self.key = None
-
-    def __enter__(self):
-        import datetime as _dt
-        import socket
-        try:
-            import fcntl
-        except ImportError:         # (no flock: Windows) -- no lock
-            return self
-        from ..config import ConfigError
-        self.out.mkdir(parents=True, exist_ok=True)
-        self.key = str(self.out.resolve())
-        if self.key in self._held:
-            self._held[self.key][1] += 1
-            return self
-        fd = os.open(self.out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            holder = os.read(fd, 200).decode(errors="replace").strip() or "another run"
-            os.close(fd)
-            self.key = None
-            raise ConfigError(f"{self.out}: in use by {holder}; allowed: a run directory "
-                              "no other run is writing (wait for it to end, or choose "
-                              "another --out)") from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"the run of pid {os.getpid()} on {socket.gethostname()}, started "
-                     f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%dT%H:%M:%SZ}\n".encode())
-        self._held[self.key] = [fd, 1]
-        return self
-
-    def __exit__(self, *exc):
-        if self.key is None:
-            return
-        entry = self._held[self.key]
-        entry[1] -= 1
-        if entry[1] == 0:
-            import fcntl
-            del self._held[self.key]
-            fcntl.flock(entry[0], fcntl.LOCK_UN)
-            os.close(entry[0])
-
-
-def check_run_dir(out: str | Path) -> None:
-    """Refuse an output directory that holds something other than a taichi_ice run:
-    allowed are a new or empty directory, or one with the run marker (or, from before the
-    marker, both ``fields.nc`` and ``summary.json``)."""
-    check_own_dir(out, RUN_MARKER, "run", legacy=("fields.nc", "summary.json"))
-
-
-def check_own_dir(out: str | Path, marker: str, what: str, legacy: tuple = ()) -> None:
-    """Refuse an ``--out`` that is not new, not empty and not marked by ``marker`` (or
-    holding every file of ``legacy``): a typo must not overwrite other work."""
-    from ..config import ConfigError
-    out = Path(out)
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a directory")
-    if (out / marker).is_file() or not any(p.name != LOCK for p in out.iterdir()):
-        return
-    if legacy and all((out / name).is_file() for name in legacy):
-        return
-    raise ConfigError(f"--out {out}: exists and is not a taichi_ice {what} directory (no "
-                      f"{marker}); allowed: a new or empty directory, or an earlier {what}'s")
 
 
 def _log(path: Path, text: str) -> None:
@@ -148,16 +67,20 @@ class Simulation:
         self.attrs = global_attrs(cfg)
         self.field_names = field_names(self.model, cfg["output"]["fields"])
         self.last_checkpoint: Path | None = None
+        self.changed_inputs: str | None = None  # resumed with --allow-changed-inputs: why
         self._unconverged_seen = 0              # unconverged solves already reported
         self._solver_warned = False
 
     @classmethod
     def resume(cls, run_dir: str | Path, overrides: list | None = None,
-               progress: bool = False, found: tuple | None = None) -> "Simulation":
+               progress: bool = False, found: tuple | None = None,
+               allow_changed_inputs: bool = False) -> "Simulation":
         """The simulation of ``run_dir`` continued from its newest valid checkpoint
         (``found``: :func:`checkpoint.latest`'s answer, when the caller has it already);
         ``overrides`` may change only :data:`checkpoint.RESUME_KEYS` (``time.duration``
-        extends a finished run).  Call after :func:`backend.init`."""
+        extends a finished run).  An input file that changed since the run started
+        (:func:`taichi_ice.output.rundir.check_inputs`) is refused unless
+        ``allow_changed_inputs``.  Call after :func:`backend.init`."""
         from ..config import ConfigError, _parse_override, load_case, tomllib
         path, head = found or checkpoint.latest(run_dir)
         items = [_parse_override(o) for o in overrides or []]
@@ -183,7 +106,10 @@ class Simulation:
                                   f"time.duration=... above {t:g} to extend it")
             raise ConfigError(f"--set time.duration={cfg['time']['duration']:g}: the "
                               f"checkpoint is at t = {t:g} s; allowed: a duration >= {t:g} s")
-        return cls(cfg, run_dir, progress, restart=(path, head))
+        changed = check_inputs(run_dir, allow=allow_changed_inputs)
+        sim = cls(cfg, run_dir, progress, restart=(path, head))
+        sim.changed_inputs = changed            # logged, and recorded anew, by the run
+        return sim
 
     def run(self) -> RunResult:
         """Run to the end; returns its output (:class:`taichi_ice.output.result.RunResult`): the
@@ -216,13 +142,8 @@ class Simulation:
                 stale.unlink()                  # left by a run killed while writing
         elif out is not None:
             check_run_dir(out)
-            out.mkdir(parents=True, exist_ok=True)
-            (out / RUN_MARKER).write_text(f"taichi_ice {__version__}\n")
-            for old in (out / checkpoint.DIRNAME).glob("restart_*.nc*"):
-                old.unlink()                    # an earlier run's restart files
-            for old in ("particles.nc", "summary.json",
-                        *(p.name for p in [*out.glob("series_*.nc"), *out.glob("loads_*.nc")])):
-                (out / old).unlink(missing_ok=True)
+            claim(out)                          # marked, and an earlier run's files gone
+            record_inputs(out, self.cfg)        # for --resume to check
             self._start_log()
         schedule["checkpoint_every"] = o["checkpoint_interval"]
         from ..output.records import Writer
@@ -237,16 +158,14 @@ class Simulation:
                                  stride=o["particle_stride"], writer=self.writer,
                                  expect=counts.get("tracks"))
         self._series = (fields, tracks)
+        if self.restart is not None and self.changed_inputs:
+            _log(out / "run.log", f"warning: --allow-changed-inputs: {self.changed_inputs}")
+            record_inputs(out, self.cfg)        # what the run goes on with
         if self.restart is not None:            # (after the output checked out)
             _log(out / "run.log", f"resumed from {self.restart[0].name} at step {m.steps} "
                                   f"(t = {m.time:g} s) on {backend.current().get('arch')} "
                                   f"{backend.current().get('fp')}, run to t = "
                                   f"{self.cfg['time']['duration']:g} s")
-        elif out is not None and self.restart is None:
-            from ..output.records import record_files
-            (out / "tracks.nc").unlink(missing_ok=True)       # an earlier run's
-            for _, old in record_files(out, "tracks"):
-                old.unlink()
         t0 = _time.perf_counter()
         bar = None
         if self.progress:

@@ -72,6 +72,7 @@ def run_member(job: dict) -> dict:
             from .. import backend
             from ..output import checkpoint
             from ..config import to_toml
+            from ..output.rundir import check_inputs
             from .simulation import Simulation
             _gpu_slot(job)
             backend.init(job["arch"], job["fp"], threads=job.get("threads"))
@@ -83,11 +84,11 @@ def run_member(job: dict) -> dict:
             if restarted:
                 try:
                     path, head = checkpoint.latest(out)
-                    if head["configuration"] == to_toml(cfg):
+                    if head["configuration"] == to_toml(cfg) and check_inputs(out) is None:
                         sim = Simulation(cfg, out, restart=(path, head))
                         record["resumed_from"] = path.name
-                except (checkpoint.CheckpointError, KeyError, OSError):
-                    sim = None
+                except (checkpoint.CheckpointError, ConfigError, KeyError, OSError):
+                    sim = None                  # (changed inputs: the member anew)
             if sim is None:
                 sim = Simulation(cfg, out)
             sim.run()

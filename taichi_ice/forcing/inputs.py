@@ -35,12 +35,11 @@ def materialised(inputs: dict | None, out):
     holder = None
     lock = contextlib.nullcontext()
     if out is not None:
-        from .. import __version__
-        from ..driver.simulation import RUN_MARKER, DirectoryLock, check_run_dir
+        from ..output.rundir import DirectoryLock, check_run_dir, mark
         check_run_dir(out)                    # nothing written into a directory refused
         lock = DirectoryLock(out)
         lock.__enter__()                      # (held on by the run itself)
-        (Path(out) / RUN_MARKER).write_text(f"taichi_ice {__version__}\n")
+        mark(out)
         folder = Path(out) / "inputs"
     else:
         holder = tempfile.TemporaryDirectory(prefix="taichi_ice_inputs_")

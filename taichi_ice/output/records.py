@@ -112,6 +112,12 @@ class CheckpointError(RuntimeError):
     :mod:`taichi_ice.output.checkpoint`, which writes through this module.)"""
 
 
+class RecordsLost(RuntimeError):
+    """Records a run wrote are gone from its directory (deleted while it ran) when it
+    combines them: the series would silently miss those times.  A fault during the run,
+    the message is one line naming what was lost; the files left stay as they are."""
+
+
 class Layout:
     """What a stream's files hold: subclasses give the structure of a new file
     (:meth:`create`), and put and get one record (:meth:`put`, :meth:`get`); the record
@@ -163,6 +169,7 @@ class RecordStream:
                       *(self.out / DIRNAME).glob(f"{stem}_*.nc.tmp")]:
             stale.unlink(missing_ok=True)       # left by a run killed while writing
         self.count = 0
+        self.times: list[float] = []            # of the records 0 .. count - 1
         if keep_until is None:
             self.base.unlink(missing_ok=True)   # an earlier run's
             for _, p in record_files(self.out, stem):
@@ -205,6 +212,7 @@ class RecordStream:
                 self._rewrite([(self.base, range(keep))])
                 n_base = keep
         self.count = n_base
+        self.times = [float(x) for x in t[:n_base]] if n_base else []
         for index, path in record_files(self.out, self.stem):
             if index < n_base:                  # combined already (a kill after the rename)
                 path.unlink()
@@ -222,6 +230,7 @@ class RecordStream:
                 history = first_history
                 self.attrs = continued_attrs(self.attrs, history)
             self.count += 1
+            self.times.append(float(t[0]))
 
     def append(self, rec: dict) -> None:
         """Write record ``rec`` (``time`` and the layout's variables) as the next file."""
@@ -235,6 +244,7 @@ class RecordStream:
             self.layout.put(nc, 0, rec)
         write_new(path, fill)
         self.count += 1
+        self.times.append(float(rec["time"]))
 
     def sources(self) -> list[tuple[Path, range]]:
         """(file, record indices in it) of the whole series, in order."""
@@ -244,6 +254,7 @@ class RecordStream:
         """Make ``<stem>.nc`` of the base and the record files (streamed a record at a
         time), then remove the record files; returns the base's path."""
         files = record_files(self.out, self.stem)
+        self._check_whole(files)
         if not files and self.base.is_file():
             return self.base
         self._rewrite(self.sources())
@@ -252,6 +263,31 @@ class RecordStream:
         with contextlib.suppress(OSError):      # empty now, unless the other stream's
             (self.out / DIRNAME).rmdir()
         return self.base
+
+    def _check_whole(self, files: list) -> None:
+        """Raise :class:`RecordsLost` if a record this stream wrote (or found on resume)
+        is in neither ``<stem>.nc`` nor ``records/``."""
+        n_base = 0
+        if self.base.is_file():
+            try:
+                with _open(self.base) as nc:
+                    dim = self.layout.dim
+                    n_base = len(nc.dimensions[dim]) if dim in nc.dimensions else 0
+            except OSError:
+                n_base = 0
+        have = set(range(n_base)) | {i for i, _ in files}
+        lost = [i for i in range(self.count) if i not in have]
+        if not lost:
+            return
+        a, b = self.times[lost[0]], self.times[lost[-1]]
+        span = f"t = {a:g} s" if len(lost) == 1 else f"t = {a:g} to {b:g} s"
+        where = f"{DIRNAME}/{self.stem}_{lost[0]:08d}.nc"
+        if len(lost) > 1:
+            where += f" to {self.stem}_{lost[-1]:08d}.nc"
+        raise RecordsLost(
+            f"{self.out}: {len(lost)} of the {self.count} {self.stem} records the run wrote "
+            f"are gone ({where}, {span}; deleted while it ran?), so {self.stem}.nc is not "
+            f"made without them; the files left stay as they are")
 
     def _rewrite(self, sources) -> None:
         def fill(nc):
