@@ -161,7 +161,7 @@ def _cmd_run(args) -> int:
 def _resume(args, progress: bool) -> int:
     from .. import backend
     from ..output.checkpoint import CheckpointError, latest
-    from ..output.rundir import RUN_MARKER, DirectoryLock, check_path
+    from ..output.rundir import RUN_MARKER, DirectoryLock, check_inputs, check_path
     from .simulation import Simulation
     run_dir = Path(args.resume)
     try:
@@ -176,6 +176,10 @@ def _resume(args, progress: bool) -> int:
                      "continues; allowed: leave it out with --resume")
     if not (run_dir / RUN_MARKER).is_file():
         return _fail(f"--resume {run_dir}: not a taichi_ice run directory (no {RUN_MARKER})")
+    try:
+        check_inputs(run_dir, allow=args.allow_changed_inputs)     # before anything
+    except ConfigError as exc:
+        return _fail(str(exc))
     try:
         with DirectoryLock(run_dir):        # a run going there: say so first
             pass
