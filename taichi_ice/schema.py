@@ -48,7 +48,8 @@ def _pos(unit, default, doc, hi=None):
 SCHEMA: dict[str, dict[str, Key]] = {
     "case": {
         "name": Key(str, "", doc="run name, and the default output directory "
-                                   "runs/<name>; default: the case file's stem"),
+                                   "runs/<name>: a plain name (no / or \\, not . or .., "
+                                   "at most 246 bytes); default: the case file's stem"),
         "description": Key(str, "", doc="free text, copied into the output"),
     },
     "domain": {

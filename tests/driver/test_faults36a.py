@@ -67,12 +67,11 @@ def tiny_run(cpu_module, tmp_path_factory):
     held the earlier run's pictures and series and a file of the user's (item 6 looks at
     what is left; the other tests copy the run)."""
     import taichi_ice
-    from taichi_ice.output.rundir import RUN_MARKER
     base = tmp_path_factory.mktemp("tiny")
     wind, out = base / "wind.csv", base / "run"
     _wind_csv(wind, 10.0)
     out.mkdir()
-    (out / RUN_MARKER).write_text("taichi_ice 0.1.0\n")
+    (out / ".taichi_ice_run").write_text("taichi_ice 0.1.0\n")
     for name in STALE:
         (out / name).write_bytes(b"an earlier run's")
     (out / "notes.txt").write_text("mine")
@@ -123,30 +122,57 @@ members = 2
 [ensemble.perturb]
 "wind.speed" = [6.0, 14.0]
 """
+# two members of 10 steps each, a 10 x 10 basin
+SMALL_ENSEMBLE = """
+[domain]
+length_x = 8000.0
+length_y = 8000.0
+[grid]
+dx = 800.0
+[time]
+dt = 9.0
+duration = 90.0
+[output]
+interval = 45.0
+pictures = false
+[ice]
+thickness = 0.3
+concentration = 0.9
+[wind]
+speed = 10.0
+direction = 270.0
+""" + ENSEMBLE
 
 
 def test_item3_an_ensemble_holds_its_directory(tmp_path, monkeypatch):
     """Item 3: a second ensemble into the --out of one that is running was not refused
-    (it re-ran the first's members and deleted their files); now, while
-    run_ensemble's work goes on, a second `taichi-ice ensemble --out` into the same
-    directory is refused with one line naming the holder, exit 2, and writes nothing."""
+    (it re-ran the first's members and deleted their files); now, while the first
+    ensemble goes on (here: stopped where it writes its members' perturbations), a
+    second `taichi-ice ensemble --out` into the same directory is refused with one line
+    naming the holder, exit 2, and changes nothing there."""
     from taichi_ice.driver import ensemble
     case = tmp_path / "small.toml"
-    case.write_text(CASE.read_text() + ENSEMBLE)
+    case.write_text(SMALL_ENSEMBLE)
     out = tmp_path / "ens"
     seen = {}
 
-    def second_while_held(ens, out_, *args):         # the first ensemble's work
-        seen["r"] = _cli("ensemble", case, "--out", out_, "--quiet")
-        seen["files"] = sorted(p.name for p in out_.rglob("*"))
-        return "done"
-    monkeypatch.setattr(ensemble, "_run_held", second_while_held)
-    assert ensemble.run_ensemble(ensemble.load_ensemble(case), out) == "done"
+    class Stop(Exception):
+        pass
+
+    def second_while_held(ens, members, out_):      # inside the first ensemble's work
+        before = _tree(out_)
+        seen["r"] = _cli("ensemble", case, "--out", out_, "--quiet", "--workers", 1,
+                         "--dashboard", "none")
+        seen["same"] = _tree(out_) == before
+        raise Stop
+    monkeypatch.setattr(ensemble, "write_perturbations", second_while_held)
+    with pytest.raises(Stop):
+        ensemble.run_ensemble(ensemble.load_ensemble(case), out)
     r = seen["r"]
     line = _one_line(r.stderr)
     assert r.returncode == 2, line
     assert f"in use by the ensemble of pid {os.getpid()} on " in line, line
-    assert seen["files"] == [".taichi_ice_lock"]      # the second wrote nothing
+    assert seen["same"] and not (out / "members").exists()    # the second wrote nothing
 
 
 def test_item4_records_deleted_during_a_run_stop_it(cpu_arch, tmp_path, capsys):
