@@ -28,7 +28,8 @@ _RUN_LOCK = threading.Lock()       # a worker with several threads runs one memb
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     if isinstance(exc, ConfigError) or type(exc).__name__ in ("SimulationError",
-                                                              "CheckpointError"):
+                                                              "CheckpointError",
+                                                              "RecordsLost"):
         return text
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
