@@ -8,7 +8,6 @@ summary.
 from __future__ import annotations
 
 import math
-import os
 import time as _time
 from pathlib import Path
 

@@ -93,11 +93,12 @@ def test_item1_case_name_must_be_a_plain_name(tmp_path, capsys, monkeypatch):
         assert code == 2 and "case.name" in line and "not a plain name" in line, line
         assert not target.exists()
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["a", "b"]   # nothing written
-    for bad in ("", ".", "..", "a\\b", "tab\there", "n" * 300):
-        if bad:
-            with pytest.raises(ConfigError, match="case.name"):
-                from taichi_ice.config import load_case
-                load_case(CASE, {"case.name": bad})
+    from taichi_ice.config import load_case
+    for bad in (".", "..", "a\\b", "tab\there", "n" * 247):
+        with pytest.raises(ConfigError, match="case.name"):
+            load_case(CASE, {"case.name": bad})
+    plain = "ridging 20 ms-1 \u00e9" + "n" * 228                # 246 bytes: allowed
+    assert load_case(CASE, {"case.name": plain})["case"]["name"] == plain
 
 
 def test_item2_a_folder_of_other_work_is_refused(tmp_path, capsys):
