@@ -136,6 +136,26 @@ def default_fp(arch: str) -> str:
     return "f64" if arch == "cpu" else "f32"
 
 
+THREADS_PER_CORE = 4        # the most CPU threads asked of a core (--threads)
+
+
+def max_threads() -> int:
+    """The most CPU threads Taichi may start here: :data:`THREADS_PER_CORE` per core.
+    (Taichi starts what it is asked: 100000 filled the machine's process table.)"""
+    return THREADS_PER_CORE * (os.cpu_count() or 1)
+
+
+def check_threads(threads: int | None, what: str = "threads") -> None:
+    """Refuse a thread count below 1 or above :func:`max_threads`, in one line."""
+    if threads is None:
+        return
+    if isinstance(threads, bool) or not isinstance(threads, int) or not (
+            1 <= threads <= max_threads()):
+        raise BackendError(f"{what} {threads!r}: allowed: an integer from 1 to "
+                           f"{max_threads()} ({THREADS_PER_CORE} x the "
+                           f"{os.cpu_count() or 1} cores of this machine)")
+
+
 def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -> dict:
     """Initialise Taichi once; later calls with the same settings are no-ops.
 
@@ -147,6 +167,7 @@ def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -
     """
     if arch not in ARCHS:
         raise BackendError(f"unknown arch '{arch}'; allowed: {', '.join(ARCHS)}")
+    check_threads(threads)
     fp = fp or default_fp(arch)
     if fp not in FP:
         raise BackendError(f"unknown fp '{fp}'; allowed: {', '.join(FP)}")

@@ -107,7 +107,7 @@ def _toml_value(item: str, raw: str, key: Key) -> Any:
     """The TOML value of ``--set`` text ``raw`` (a bare word for a string key)."""
     try:
         return tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         if key.kind is not str:
             raise ConfigError(f"--set '{item}': '{raw}' is not a TOML value; "
                               f"allowed: {key.allowed()}") from None
@@ -119,10 +119,14 @@ def read_toml(path: Path, what: str) -> dict:
     src = str(path)
     if not Path(path).is_file():
         raise ConfigError(f"{src}: {what} not found")
-    try:
-        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    try:                                # (utf-8-sig: a byte-order mark, as editors on
+        text = Path(path).read_text(encoding="utf-8-sig")     # Windows write, is dropped)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{src}: malformed TOML: {exc}") from None
+    except RecursionError:              # tomllib parses nested arrays recursively
+        raise ConfigError(f"{src}: malformed TOML: arrays or tables nested too deep; "
+                          "allowed: a case's flat tables of keys") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{src}: cannot read: {exc}") from None
 
@@ -153,6 +157,9 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
         src, stem = str(path), path.stem
         base = path.resolve().parent
         raw = read_toml(path, "case file")
+        if not any(t for t in raw.values()):    # (an empty file would run the defaults)
+            raise ConfigError(f"{src}: the case file sets no keys; allowed: a case with "
+                              "its tables, e.g. [domain], [grid], [time] (see cases/)")
 
     cfg: dict[str, dict[str, Any]] = {s: {k: v.default for k, v in keys.items()}
                                       for s, keys in SCHEMA.items()}
@@ -256,7 +263,18 @@ def start_datetime(cfg: dict, src: str = "case"):
     if when.tzinfo is None:
         raise ConfigError(f"{src}: key 'time.start' = {text!r} has no UTC offset; allowed: "
                           "an ISO 8601 date-time with its offset, e.g. +08:00 or Z")
+    try:                                # the output's times are in UTC, start to end
+        utc = when.astimezone(_dt.timezone.utc)
+        utc + _dt.timedelta(seconds=cfg["time"]["duration"])
+    except OverflowError:
+        raise ConfigError(f"{src}: key 'time.start' = {text!r}: the run (time.duration = "
+                          f"{cfg['time']['duration']:g} s) does not fit in the calendar's "
+                          "years 1 to 9999 (UTC); allowed: a date-time within them") from None
     return when
+
+
+MAX_STEPS = 1e9             # a run of more steps is a typo (duration = 1e308, dt = 1e-300)
+NAME_BYTES = 255            # the longest file name of the usual file systems (bytes)
 
 
 _POINT = re.compile(r"^\s*([A-Za-z0-9_.\-]+)\s*@\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*$")
@@ -273,10 +291,24 @@ def parse_points(text: str, src: str = "case") -> list:
                               "NAME@X,Y separated by ';' (e.g. JZ20-2@121.35,40.5)")
         out.append((m.group(1), float(m.group(2)), float(m.group(3))))
     names = [p[0] for p in out]
+    for name in names:
+        check_file_name(src, "output.series", name, ("series_{}_ensemble.png",
+                                                     "series_{}.nc.tmp"))
     if len(set(names)) != len(names):
         raise ConfigError(f"{src}: key 'output.series' repeats a point name; allowed: "
                           "distinct names")
     return out
+
+
+def check_file_name(src: str, key: str, name: str, patterns: tuple) -> None:
+    """Refuse a name whose files (``patterns``, ``{}`` the name) would be longer than
+    :data:`NAME_BYTES`: found at the end of a run otherwise, when they are written."""
+    longest = max((p.format(name) for p in patterns), key=lambda f: len(f.encode()))
+    size = len(longest.encode())
+    if size > NAME_BYTES:
+        raise ConfigError(f"{src}: key '{key}' name {name[:20]!r}... is {len(name.encode())} "
+                          f"bytes: it names {longest[:12]}... of {size} bytes; allowed: a "
+                          f"name of at most {len(name.encode()) - size + NAME_BYTES} bytes")
 
 
 def _check_consistency(src: str, cfg: dict) -> None:
@@ -301,6 +333,10 @@ def _check_consistency(src: str, cfg: dict) -> None:
     if t["dt"] > t["duration"]:
         raise ConfigError(f"{src}: key 'time.dt' = {t['dt']:g} exceeds time.duration = "
                           f"{t['duration']:g}; allowed: 0 < dt <= duration (s)")
+    if t["duration"] / t["dt"] > MAX_STEPS:
+        raise ConfigError(f"{src}: keys 'time.duration' = {t['duration']:g} and 'time.dt' = "
+                          f"{t['dt']:g} make {t['duration'] / t['dt']:.3g} steps; allowed: "
+                          f"at most {MAX_STEPS:g} steps")
     domain_keys.check(src, cfg)                    # what the other keys ask of the domain
     start_datetime(cfg, src)
     parse_points(cfg["output"]["series"], src)
@@ -385,6 +421,8 @@ def _check_structures(src: str, cfg: dict, tables) -> list:
         if not _NAME.match(name):
             raise ConfigError(f"{src}: key '{sec}.name' = {name!r}; allowed: letters, digits "
                               "and _ . - (it names loads_<name>.nc)")
+        check_file_name(src, f"{sec}.name", name, ("loads_{}_ensemble.png",
+                                                   "loads_{}.nc.tmp"))
         if name in names:
             raise ConfigError(f"{src}: key 'structure.name' = {name!r} is repeated; allowed: "
                               "a distinct name for each structure")

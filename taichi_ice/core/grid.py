@@ -18,6 +18,10 @@ import taichi as ti
 # nothing): the runtime then hands the lines out to its threads (Grid.spread).
 LINE_GRAIN = 512
 SERIAL_CELLS = 16384   # grids up to 128 x 128 run their grid loops serially on the CPU
+# Memory of the fields below, per cell (a face or corner counted as a cell): 12 at the
+# centres, 1 at the corners, 8 at the faces, 12 of line-solver scratch; the 3 masks.
+FLOATS_PER_CELL = 33
+INTS_PER_CELL = 3
 
 
 @ti.data_oriented

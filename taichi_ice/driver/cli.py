@@ -61,7 +61,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--arch", default="cpu", choices=ARCHS, help="Taichi backend")
     run.add_argument("--fp", choices=FP, help="float precision (default: f64 on cpu, "
                                               "f32 on GPU backends)")
-    run.add_argument("--threads", type=int, help="CPU threads (cpu backend)")
+    run.add_argument("--threads", type=int, help="CPU threads (cpu backend; at most 4 "
+                                                 "per core)")
+    run.add_argument("--force", action="store_true",
+                     help="run even where the case's memory estimate exceeds the memory "
+                          "available")
     run.add_argument("--quiet", action="store_true",
                      help="no progress bar (there is none anyway when stderr is not a "
                           "terminal)")
@@ -111,8 +115,10 @@ def _fail(message: str, code: int = EXIT_USAGE) -> int:
 def _cmd_run(args) -> int:
     from .. import backend
     from .simulation import Simulation, check_run_dir
-    if args.threads is not None and args.threads < 1:
-        return _fail(f"--threads {args.threads}: allowed: an integer >= 1")
+    try:
+        backend.check_threads(args.threads, "--threads")
+    except BackendError as exc:
+        return _fail(str(exc))
     progress = sys.stderr.isatty() and not args.quiet
     if args.resume is not None:
         return _resume(args, progress)
@@ -123,6 +129,12 @@ def _cmd_run(args) -> int:
         cfg = load_case(args.case, overrides)
     except ConfigError as exc:
         return _fail(str(exc))
+    if not args.force:                  # before anything is allocated
+        from ..core import memory
+        try:
+            memory.check(cfg, args.arch, args.fp or backend.default_fp(args.arch), args.case)
+        except ConfigError as exc:
+            return _fail(str(exc))
     out = Path(args.out) if args.out else Path("runs") / cfg["case"]["name"]
     try:
         check_run_dir(out)
@@ -209,10 +221,15 @@ def _finish(sim, out: Path) -> int:
 
 def _cmd_ensemble(args) -> int:
     from .ensemble import load_ensemble, run_ensemble
+    from .. import backend
     for name in ("members", "workers", "threads"):
         value = getattr(args, name)
         if value is not None and value < 1:
             return _fail(f"--{name} {value}: allowed: an integer >= 1")
+    try:                                # each worker's Taichi starts this many
+        backend.check_threads(args.threads, "--threads")
+    except BackendError as exc:
+        return _fail(str(exc))
     if args.scheduler is not None and args.workers is not None:
         return _fail("--workers starts a LocalCluster; allowed: --workers or --scheduler, "
                      "not both")
