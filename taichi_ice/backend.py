@@ -119,11 +119,83 @@ def _cheap_class_check() -> None:
     kernel_impl._inside_class = inside_class
 
 
+def _cast_before_from_numpy() -> None:
+    """``field.from_numpy(a)`` compiles Taichi's copy kernel for ``a``'s dtype; an f64
+    array into an f32 field (an f32 run's forcing, depths and metric, or an f64 run's
+    checkpoint resumed with ``--fp f32``) prints Taichi's five-line "Assign may lose
+    precision" warning with a source excerpt of Taichi's own, the first time.  NumPy
+    casts it first -- the same rounding to nearest -- so the copy is always between equal
+    dtypes (and compiled once a dtype).  Skipped where Taichi's internals differ from
+    1.7's."""
+    try:
+        import numpy as np
+        from taichi.lang.field import ScalarField
+        from taichi.lang.util import to_numpy_type
+    except ImportError:
+        return
+    original = getattr(ScalarField, "from_numpy", None)
+    if original is None or getattr(original, "_cast", False):
+        return
+
+    def from_numpy(self, arr):
+        if isinstance(arr, np.ndarray):
+            try:
+                want = np.dtype(to_numpy_type(self.dtype))
+            except (TypeError, ValueError):     # a type NumPy has not: as Taichi does
+                want = arr.dtype
+            if arr.dtype != want and arr.dtype.kind in "biuf" and want.kind in "biuf":
+                arr = np.ascontiguousarray(arr, dtype=want)
+        return original(self, arr)
+
+    from_numpy._cast = True
+    from_numpy.__wrapped__ = original
+    ScalarField.from_numpy = from_numpy
+
+
 # Taichi's compile-time bookkeeping, cheaper (pure Python: no ti.init needed); at import,
 # before the package's kernels are decorated
 _memoise_source_positions()
 _memoise_sources()
 _cheap_class_check()
+_cast_before_from_numpy()
+
+
+@contextlib.contextmanager
+def _cache_lock_quiet():
+    """Capture the process's stderr (the file descriptor: Taichi's C++ logger writes
+    there) and pass it on without Taichi's warnings about its offline kernel cache's
+    lock ("Lock .../ticache.lock failed. Please run 'ti cache clean' ..."): another
+    process holding the cache costs this one a compile, and the user nothing to do."""
+    import tempfile
+    sys.stdout.flush()
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(2)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text = tmp.read().decode(errors="replace")
+            rest = [line for line in text.splitlines() if line.strip()
+                    and "ticache" not in line and "ti cache clean" not in line]
+            if rest:
+                print("\n".join(rest), file=sys.stderr, flush=True)
+
+
+def shut_down_quietly() -> None:
+    """Shut Taichi down (:func:`reset`), which writes its offline kernel cache, without
+    its warnings about the cache's lock (:func:`_cache_lock_quiet`)."""
+    if _state:
+        with _cache_lock_quiet():
+            reset()
+
+
+@ti.kernel
+def _open_cache():
+    pass
 
 
 class BackendError(RuntimeError):
@@ -193,8 +265,9 @@ def init(arch: str = "cpu", fp: str | None = None, threads: int | None = None) -
         kwargs["log_level"] = ti.WARN
     if threads and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
-    with contextlib.redirect_stdout(io.StringIO()):   # ti.init prints its arch to stdout
-        ti.init(**kwargs)
+    with contextlib.redirect_stdout(io.StringIO()), _cache_lock_quiet():
+        ti.init(**kwargs)               # (prints its arch to stdout)
+        _open_cache()                   # Taichi opens its kernel cache at the first kernel
     got = ti.lang.impl.current_cfg().arch
     if got != getattr(ti, arch):
         ti.reset()

@@ -209,8 +209,12 @@ def _finish(sim, out: Path) -> int:
     except (CheckpointError, ConfigError) as exc:     # (ConfigError: --out in use)
         return _fail(str(exc))
     except OSError as exc:              # disk full, directory removed under the run
-        return _fail(f"{out}: cannot write the run's files ({exc.strerror or exc}); the "
-                     "last checkpoint is left as it was", EXIT_RUNTIME)
+        kept = sim.last_checkpoint or (sim.restart[0] if sim.restart else None)
+        after = (f"the last checkpoint, {kept}, is left as it was (--resume {out} goes on "
+                 "from it)" if kept is not None else "no checkpoint was written yet (start "
+                 "the run again)")
+        return _fail(f"{out}: cannot write the run's files ({exc.strerror or exc}); {after}",
+                     EXIT_RUNTIME)
     cfg = sim.cfg
     s = sim.summary
     print(f"{cfg['case']['name']}: {s['steps']} steps, {s['particles']} particles, "
@@ -251,6 +255,8 @@ def _cmd_ensemble(args) -> int:
                      EXIT_RUNTIME)
     done = len(res.records) - len(res.failed)
     for r in res.failed:
+        if r.get("echoed"):             # said while the ensemble ran, with its cause
+            continue
         over = ", ".join(f"{k}={v!r}" for k, v in (r.get("overrides") or {}).items())
         print(f"taichi-ice: member {ens.label(r['index'])} failed ({over}): {r.get('error')}",
               file=sys.stderr)
@@ -312,19 +318,38 @@ def _cmd_keys(args) -> int:
     return 0
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread: handled as Ctrl-C is (the files already
+    written stay whole; ``--resume`` goes on from the last checkpoint)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run a command.  Python warnings (a NumPy overflow on an absurd input, say) are held
     back: after a failure the one-line error is all that is printed, after a success each
-    distinct warning is one line on stderr, without the source excerpt Python adds."""
+    distinct warning is one line on stderr, without the source excerpt Python adds.
+    Ctrl-C and SIGTERM stop it with one line (exit codes 130 and 143, 128 + the signal)."""
+    import signal
+    import threading
     import warnings
     args = _parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
             code = {"run": _cmd_run, "render": _cmd_render,
                     "ensemble": _cmd_ensemble, "keys": _cmd_keys}[args.command](args)
+        except Terminated:
+            code = _fail("terminated (SIGTERM)", 128 + signal.SIGTERM)
         except KeyboardInterrupt:
             code = _fail("interrupted", 130)
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
     if code == 0:
         for line in _warning_lines(caught):
             print(line, file=sys.stderr)
@@ -340,6 +365,8 @@ def entry() -> None:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+    from .. import backend
+    backend.shut_down_quietly()         # (the same cache, written after a success)
     sys.exit(code)
 
 

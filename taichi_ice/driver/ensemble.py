@@ -241,6 +241,7 @@ def _follow(client, futures: dict, records: dict, labels: dict, progress: bool, 
                     echo(f"member {labels[i]} done in {rec.get('wall_seconds', 0):.1f} s")
                 else:
                     echo(f"member {labels[i]} failed: {rec.get('error')}")
+                    rec["echoed"] = True        # (the command's summary does not repeat it)
             if bar is not None:
                 try:
                     busy = {k for keys in client.processing().values() for k in keys}

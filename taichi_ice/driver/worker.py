@@ -144,8 +144,18 @@ def write_part(store: str, index: int, run_dir: str, times: list, series_times: 
     for dim, ref, what in (("time", times, "output"),
                            ("series_time", series_times, "point-series"),
                            ("load_time", load_times, "structure-load")):
-        if ref is not None and (part.sizes.get(dim) != len(ref) or not np.array_equal(
-                _seconds(part[dim]), np.asarray(ref, float))):
+        if ref is None:
+            continue
+        have = part.sizes.get(dim, 0)
+        if have < len(ref):             # a file cut short, or the combined file gone
+            src = "fields.nc and records/"
+            if dim == "time" and not (Path(run_dir) / "fields.nc").is_file():
+                src = "records/ (its fields.nc is missing)"
+            elif dim != "time":
+                src = "series_*.nc" if dim == "series_time" else "loads_*.nc"
+            return (f"its {src} hold {have} of the ensemble's {len(ref)} {what} times "
+                    "(a file missing or cut short; run the member again)")
+        if have != len(ref) or not np.array_equal(_seconds(part[dim]), np.asarray(ref, float)):
             return f"its {what} times differ from the ensemble's"
     keep = [v for v in part.data_vars if set(part[v].dims) & set(TIME_DIMS)]
     part = part[keep].drop_vars([c for c in part.coords], errors="ignore")
