@@ -230,8 +230,9 @@ def _cmd_ensemble(args) -> int:
         value = getattr(args, name)
         if value is not None and value < 1:
             return _fail(f"--{name} {value}: allowed: an integer >= 1")
-    try:                                # each worker's Taichi starts this many
-        backend.check_threads(args.threads, "--threads")
+    try:                                # each worker's Taichi starts this many; the
+        backend.check_threads(args.threads, "--threads")    # LocalCluster, processes
+        backend.check_threads(args.workers, "--workers")
     except BackendError as exc:
         return _fail(str(exc))
     if args.scheduler is not None and args.workers is not None:

@@ -60,8 +60,9 @@ def _nothing_written(tmp_path, out):
 # ------------------------------------------------------------------------ resources
 
 def test_item7_threads_are_bounded_by_the_cores(tmp_path, capsys, monkeypatch):
-    """Item 7: --threads beyond 4 x the cores is refused in one line (run and ensemble)
-    before Taichi or a cluster starts; backend.init refuses it too, before ti.init."""
+    """Item 7: --threads beyond 4 x the cores is refused in one line (run and ensemble,
+    and an ensemble's --workers) before Taichi or a cluster starts; backend.init refuses
+    it too, before ti.init."""
     limit = 4 * (os.cpu_count() or 1)
     out = tmp_path / "out"
     for n in (limit + 1, 100000):
@@ -78,9 +79,10 @@ def test_item7_threads_are_bounded_by_the_cores(tmp_path, capsys, monkeypatch):
     case = tmp_path / "ens.toml"
     case.write_text(CASE.read_text() + '\n[ensemble]\nmembers = 2\n[ensemble.perturb]\n'
                     '"wind.speed" = [6.0, 14.0]\n')
-    code, err = _cli(tmp_path, capsys, monkeypatch, "ensemble", case, "--threads",
-                     limit + 1, "--out", out)
-    _one_line(code, err, f"--threads {limit + 1}")
+    for opt in ("--threads", "--workers"):      # (a LocalCluster of processes)
+        code, err = _cli(tmp_path, capsys, monkeypatch, "ensemble", case, opt,
+                         limit + 1, "--out", out)
+        _one_line(code, err, f"{opt} {limit + 1}")
     _nothing_written(tmp_path, out)
     monkeypatch.undo()                  # the real backend.init, with ti.init guarded
     import taichi as ti
