@@ -169,8 +169,12 @@ def _cache_lock_quiet():
     import tempfile
     sys.stdout.flush()
     sys.stderr.flush()
-    with tempfile.TemporaryFile() as tmp:
+    try:
         saved = os.dup(2)
+    except OSError:                     # no stderr (a daemon): nothing to keep clean
+        yield
+        return
+    with tempfile.TemporaryFile() as tmp:
         os.dup2(tmp.fileno(), 2)
         try:
             yield
