@@ -256,8 +256,6 @@ def _cmd_ensemble(args) -> int:
                      EXIT_RUNTIME)
     done = len(res.records) - len(res.failed)
     for r in res.failed:
-        if r.get("echoed"):             # said while the ensemble ran, with its cause
-            continue
         over = ", ".join(f"{k}={v!r}" for k, v in (r.get("overrides") or {}).items())
         print(f"taichi-ice: member {ens.label(r['index'])} failed ({over}): {r.get('error')}",
               file=sys.stderr)

@@ -239,9 +239,7 @@ def _follow(client, futures: dict, records: dict, labels: dict, progress: bool, 
                         bar.update(1)
                 elif rec["status"] == "done":
                     echo(f"member {labels[i]} done in {rec.get('wall_seconds', 0):.1f} s")
-                else:
-                    echo(f"member {labels[i]} failed: {rec.get('error')}")
-                    rec["echoed"] = True        # (the command's summary does not repeat it)
+                # (a failure is said once, by the command at the end, with its overrides)
             if bar is not None:
                 try:
                     busy = {k for keys in client.processing().values() for k in keys}

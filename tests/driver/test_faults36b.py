@@ -306,9 +306,9 @@ def test_item19_a_full_disk_names_the_checkpoint_kept_if_any(tmp_path, capsys):
 
 
 def test_item19_an_ensemble_failure_is_printed_once_with_its_cause(tmp_path, capsys):
-    """Item 19: a member's failure is printed once (not again in the summary), and a
-    member whose fields hold fewer output times than the ensemble's says so rather
-    than 'times differ'."""
+    """Item 19: a member's failure is printed once (in the summary, not also as it
+    happens), and a member whose fields hold fewer output times than the ensemble's
+    says so rather than 'times differ'."""
     # the member's fields: 2 of the ensemble's 3 output times (a cut combined file)
     import xarray as xr
     from taichi_ice.driver.worker import write_part
@@ -322,7 +322,7 @@ def test_item19_an_ensemble_failure_is_printed_once_with_its_cause(tmp_path, cap
     why = write_part(str(tmp_path / "store.zarr"), 0, str(member), [0.0, 900.0], None, [])
     assert why == "its output times differ from the ensemble's"
 
-    # a failure echoed while the ensemble runs is not printed again at the end
+    # a failure is printed once, at the end with its overrides (not also as it happens)
     import taichi_ice.driver.ensemble as ensemble
     from taichi_ice.driver.cli import _cmd_ensemble, _parser
 
@@ -354,6 +354,7 @@ def test_item19_an_ensemble_failure_is_printed_once_with_its_cause(tmp_path, cap
     err = capsys.readouterr().err
     assert err.count("NetCDF: HDF error") == 1, err
     assert err.count("cut short") == 1, err
+    assert "taichi-ice: member 000 failed" in err, err
 
 
 def test_item20_taichi_warnings_do_not_reach_the_user(tmp_path):
