@@ -148,13 +148,13 @@ def write_part(store: str, index: int, run_dir: str, times: list, series_times: 
             continue
         have = part.sizes.get(dim, 0)
         if have < len(ref):             # a file cut short, or the combined file gone
-            src = "fields.nc and records/"
+            src = {"time": "fields.nc and records/", "series_time": "series_*.nc",
+                   "load_time": "loads_*.nc"}[dim]
+            why = "a file missing or cut short"
             if dim == "time" and not (Path(run_dir) / "fields.nc").is_file():
-                src = "records/ (its fields.nc is missing)"
-            elif dim != "time":
-                src = "series_*.nc" if dim == "series_time" else "loads_*.nc"
+                why = "its fields.nc is missing"
             return (f"its {src} hold {have} of the ensemble's {len(ref)} {what} times "
-                    "(a file missing or cut short; run the member again)")
+                    f"({why}; run the member again)")
         if have != len(ref) or not np.array_equal(_seconds(part[dim]), np.asarray(ref, float)):
             return f"its {what} times differ from the ensemble's"
     keep = [v for v in part.data_vars if set(part[v].dims) & set(TIME_DIMS)]
