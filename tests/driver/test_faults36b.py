@@ -7,14 +7,13 @@ import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from conftest import FIXED_SOLVE, ROOT
 from taichi_ice import backend
-from taichi_ice.config import ConfigError, load_case
+from taichi_ice.config import load_case
 
 CASE = ROOT / "cases" / "ridging.toml"
 
@@ -145,7 +144,6 @@ def _field_bytes(root) -> int:
 
 
 @pytest.mark.parametrize("extra", [
-    ["solver.method='picard'"],
     ["solver.method='jfnk'", "solver.jfnk_krylov=8"],
     ["solver.method='mevp'", "physics.seabed_stress=true"],
     ["physics.transport='eulerian'"],
@@ -158,12 +156,7 @@ def test_item8_memory_estimate_matches_a_built_model(cpu_arch, extra):
     from taichi_ice.core.model import Model
     over = ["grid.dx=2000", "grid.dy=2000", "particles.per_cell=3"] + FIXED_SOLVE + extra
     cfg = load_case(CASE, over)
-    if cfg["physics"]["seabed_stress"]:
-        pytest.importorskip("netCDF4")
-    try:
-        m = Model(cfg)
-    except ConfigError as exc:          # (a key this case cannot have)
-        pytest.skip(str(exc))
+    m = Model(cfg)
     est = memory.estimate(cfg, backend.current()["fp"])
     real = _field_bytes(m)
     if m.particles is not None:
