@@ -64,7 +64,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--arch", default="cpu", choices=ARCHS, help="Taichi backend")
     run.add_argument("--fp", choices=FP, help="float precision (default: f64 on cpu, "
                                               "f32 on GPU backends)")
-    run.add_argument("--threads", type=int, help="CPU threads (cpu backend)")
+    run.add_argument("--threads", type=int, help="CPU threads (cpu backend; at most 4 "
+                                                 "per core)")
+    run.add_argument("--force", action="store_true",
+                     help="run even where the case's memory estimate exceeds the memory "
+                          "available")
     run.add_argument("--quiet", action="store_true",
                      help="no progress bar (there is none anyway when stderr is not a "
                           "terminal)")
@@ -115,8 +119,10 @@ def _cmd_run(args) -> int:
     from .. import backend
     from ..output.rundir import check_path, check_run_dir
     from .simulation import Simulation
-    if args.threads is not None and args.threads < 1:
-        return _fail(f"--threads {args.threads}: allowed: an integer >= 1")
+    try:
+        backend.check_threads(args.threads, "--threads")
+    except BackendError as exc:
+        return _fail(str(exc))
     progress = sys.stderr.isatty() and not args.quiet
     if args.resume is not None:
         return _resume(args, progress)
@@ -131,6 +137,12 @@ def _cmd_run(args) -> int:
         cfg = load_case(args.case, overrides)
     except ConfigError as exc:
         return _fail(str(exc))
+    if not args.force:                  # before anything is allocated
+        from ..core import memory
+        try:
+            memory.check(cfg, args.arch, args.fp or backend.default_fp(args.arch), args.case)
+        except ConfigError as exc:
+            return _fail(str(exc))
     out = Path(args.out) if args.out else Path("runs") / cfg["case"]["name"]
     try:
         check_run_dir(out)
@@ -216,8 +228,12 @@ def _finish(sim, out: Path) -> int:
     except (CheckpointError, ConfigError) as exc:     # (ConfigError: --out in use)
         return _fail(str(exc))
     except OSError as exc:              # disk full, directory removed under the run
-        return _fail(f"{out}: cannot write the run's files ({exc.strerror or exc}); the "
-                     "last checkpoint is left as it was", EXIT_RUNTIME)
+        kept = sim.last_checkpoint or (sim.restart[0] if sim.restart else None)
+        after = (f"the last checkpoint, {kept}, is left as it was (--resume {out} goes on "
+                 "from it)" if kept is not None else "no checkpoint was written yet (start "
+                 "the run again)")
+        return _fail(f"{out}: cannot write the run's files ({exc.strerror or exc}); {after}",
+                     EXIT_RUNTIME)
     cfg = sim.cfg
     s = sim.summary
     print(f"{cfg['case']['name']}: {s['steps']} steps, {s['particles']} particles, "
@@ -228,10 +244,16 @@ def _finish(sim, out: Path) -> int:
 
 def _cmd_ensemble(args) -> int:
     from .ensemble import load_ensemble, run_ensemble
+    from .. import backend
     for name in ("members", "workers", "threads"):
         value = getattr(args, name)
         if value is not None and value < 1:
             return _fail(f"--{name} {value}: allowed: an integer >= 1")
+    try:                                # each worker's Taichi starts this many; the
+        backend.check_threads(args.threads, "--threads")    # LocalCluster, processes
+        backend.check_threads(args.workers, "--workers")
+    except BackendError as exc:
+        return _fail(str(exc))
     if args.scheduler is not None and args.workers is not None:
         return _fail("--workers starts a LocalCluster; allowed: --workers or --scheduler, "
                      "not both")
@@ -339,19 +361,38 @@ def _cmd_keys(args) -> int:
     return 0
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread: handled as Ctrl-C is (the files already
+    written stay whole; ``--resume`` goes on from the last checkpoint)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run a command.  Python warnings (a NumPy overflow on an absurd input, say) are held
     back: after a failure the one-line error is all that is printed, after a success each
-    distinct warning is one line on stderr, without the source excerpt Python adds."""
+    distinct warning is one line on stderr, without the source excerpt Python adds.
+    Ctrl-C and SIGTERM stop it with one line (exit codes 130 and 143, 128 + the signal)."""
+    import signal
+    import threading
     import warnings
     args = _parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
             code = {"run": _cmd_run, "render": _cmd_render,
                     "ensemble": _cmd_ensemble, "keys": _cmd_keys}[args.command](args)
+        except Terminated:
+            code = _fail("terminated (SIGTERM)", 128 + signal.SIGTERM)
         except KeyboardInterrupt:
             code = _fail("interrupted", 130)
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
     if code == 0:
         for line in _warning_lines(caught):
             print(line, file=sys.stderr)
@@ -367,6 +408,8 @@ def entry() -> None:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+    from .. import backend
+    backend.shut_down_quietly()         # (the same cache, written after a success)
     sys.exit(code)
 
 

@@ -146,8 +146,18 @@ def write_part(store: str, index: int, run_dir: str, times: list, series_times: 
     for dim, ref, what in (("time", times, "output"),
                            ("series_time", series_times, "point-series"),
                            ("load_time", load_times, "structure-load")):
-        if ref is not None and (part.sizes.get(dim) != len(ref) or not np.array_equal(
-                _seconds(part[dim]), np.asarray(ref, float))):
+        if ref is None:
+            continue
+        have = part.sizes.get(dim, 0)
+        if have < len(ref):             # a file cut short, or the combined file gone
+            src = {"time": "fields.nc and records/", "series_time": "series_*.nc",
+                   "load_time": "loads_*.nc"}[dim]
+            why = "a file missing or cut short"
+            if dim == "time" and not (Path(run_dir) / "fields.nc").is_file():
+                why = "its fields.nc is missing"
+            return (f"its {src} hold {have} of the ensemble's {len(ref)} {what} times "
+                    f"({why}; run the member again)")
+        if have != len(ref) or not np.array_equal(_seconds(part[dim]), np.asarray(ref, float)):
             return f"its {what} times differ from the ensemble's"
     keep = [v for v in part.data_vars if set(part[v].dims) & set(TIME_DIMS)]
     part = part[keep].drop_vars([c for c in part.coords], errors="ignore")
