@@ -299,7 +299,7 @@ def start_datetime(cfg: dict, src: str = "case"):
 
 
 MAX_STEPS = 1e9             # a run of more steps is a typo (duration = 1e308, dt = 1e-300)
-NAME_BYTES = 255            # the longest file name of the usual file systems (bytes)
+FILE_NAME_BYTES = 255       # the longest file name of the usual file systems (bytes)
 
 
 _POINT = re.compile(r"^\s*([A-Za-z0-9_.\-]+)\s*@\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*$")
@@ -327,13 +327,13 @@ def parse_points(text: str, src: str = "case") -> list:
 
 def check_file_name(src: str, key: str, name: str, patterns: tuple) -> None:
     """Refuse a name whose files (``patterns``, ``{}`` the name) would be longer than
-    :data:`NAME_BYTES`: found at the end of a run otherwise, when they are written."""
+    :data:`FILE_NAME_BYTES`: found at the end of a run otherwise, when they are written."""
     longest = max((p.format(name) for p in patterns), key=lambda f: len(f.encode()))
     size = len(longest.encode())
-    if size > NAME_BYTES:
+    if size > FILE_NAME_BYTES:
         raise ConfigError(f"{src}: key '{key}' name {name[:20]!r}... is {len(name.encode())} "
                           f"bytes: it names {longest[:12]}... of {size} bytes; allowed: a "
-                          f"name of at most {len(name.encode()) - size + NAME_BYTES} bytes")
+                          f"name of at most {len(name.encode()) - size + FILE_NAME_BYTES} bytes")
 
 
 def _check_consistency(src: str, cfg: dict) -> None:
