@@ -213,8 +213,10 @@ def _decode_times(path, key, tvar, start: datetime | None) -> tuple[np.ndarray, 
     """Seconds since the run start of a time coordinate, and the records without a time.
 
     Units ``<time unit> since <date>`` (any UDUNITS time of fixed length) are decoded by
-    cftime in the variable's ``calendar``.  The real calendars (standard, gregorian,
-    proleptic_gregorian) keep their elapsed time; the others are put on the run's clock by
+    cftime in the variable's ``calendar``, the reference date any that cftime reads (from
+    year 1: NCEP/NCAR's ``hours since 1-1-1 00:00:0.0``, in the standard calendar Julian
+    before 1582-10-15 as in UDUNITS).  The real calendars (standard, gregorian,
+    proleptic_gregorian) keep their elapsed time, counted in cftime's dates; the others are put on the run's clock by
     their date labels (year, month, ..., microsecond), as CMIP users align a model
     calendar (xarray's ``convert_calendar(..., align_on="date")``).  A record whose date
     the real calendar lacks (360_day's Feb 30, all_leap's Feb 29 of 2001) gets time NaN
@@ -245,12 +247,11 @@ def _decode_times(path, key, tvar, start: datetime | None) -> tuple[np.ndarray, 
         return values, {}
     micro = seconds * 1e6          # integral for ms and longer units: no rounding error
     micro = round(micro) if abs(micro - round(micro)) < 1e-9 * micro else micro
-    offsets = np.rint(values * micro)
-    far = np.flatnonzero(np.abs(offsets) > 1e5 * 365.25 * 86400e6)   # int64 holds 292000 y
+    far = np.flatnonzero(np.abs(values * micro) > 1e5 * 365.25 * 86400e6)  # int64: 292000 y
     if far.size:
         raise _fail(path, key, f"time[{far[0]}] = {values[far[0]]:g} {word}; allowed: times "
                     "within 100000 years of the reference date or run start")
-    offsets = offsets.astype(np.int64)
+    offsets = _microseconds(values, micro)
     if ref_text is None:
         return offsets / 1e6, {}
     if start is None:
@@ -266,11 +267,14 @@ def _decode_times(path, key, tvar, start: datetime | None) -> tuple[np.ndarray, 
     one = timedelta(microseconds=1)
     try:
         if calendar in _REAL_CALENDARS:      # elapsed time from the reference date
-            ref = cftime.num2date(0, micro_units, calendar, only_use_cftime_datetimes=False,
-                                  only_use_python_datetimes=True)
-            ref = datetime(ref.year, ref.month, ref.day, ref.hour, ref.minute, ref.second,
-                           ref.microsecond, tzinfo=timezone.utc)
-            return ((ref - start) // one + offsets) / 1e6, {}
+            # in cftime's own dates, which reach back to year 1 (the standard calendar is
+            # Julian before 1582-10-15, as UDUNITS and NCEP's "hours since 1-1-1" have it);
+            # the run's start is a real date, the same in every real calendar after 1582
+            ref = cftime.num2date(0, micro_units, calendar)
+            utc = start.astimezone(timezone.utc)
+            begin = cftime.datetime(utc.year, utc.month, utc.day, utc.hour, utc.minute,
+                                    utc.second, utc.microsecond, calendar=calendar)
+            return (offsets - (begin - ref) // one) / 1e6, {}
         dates = cftime.num2date(offsets, micro_units, calendar)
     except Exception as e:  # cftime raises ValueError and others for unparsable dates
         raise _fail(path, key, f"time variable '{name}' units {units!r}: cannot read the "
@@ -287,6 +291,16 @@ def _decode_times(path, key, tvar, start: datetime | None) -> tuple[np.ndarray, 
         else:
             times[k] = ((real - start) // one) / 1e6
     return times, missing
+
+
+def _microseconds(values: np.ndarray, micro) -> np.ndarray:
+    """``values`` times ``micro`` microseconds as int64, exact for whole values: a whole
+    part and a fraction, so that 2e7 hours since year 1 (6e16 microseconds, past float64's
+    2^53) lose nothing to the product's rounding."""
+    if not isinstance(micro, int):
+        return np.rint(values * micro).astype(np.int64)
+    whole = np.floor(values)
+    return whole.astype(np.int64) * micro + np.rint((values - whole) * micro).astype(np.int64)
 
 
 def _needed_records(path, key, times: np.ndarray, missing: dict, start,
