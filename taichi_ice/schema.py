@@ -136,6 +136,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                            "Python's lock while a kernel runs, so on the CPU "
                                            "the writes do not overlap the steps (see "
                                            "docs/output.md)"),
+        "names": Key(str, "native", choices=("native", "simip"),
+                     doc="the names of fields.nc's variables: this package's (thickness, "
+                         "concentration, u, ...), or simip: the CMIP6/SIMIP names, units "
+                         "and cell_methods (siconc in %, sithick, sivol, siu, siv, "
+                         "sidivvel, ...; docs/output.md)"),
         "combine": Key(bool, True, doc="at the end, combine the per-record files of "
                                        "records/ into fields.nc and tracks.nc; false: keep "
                                        "them (open with xr.open_mfdataset)"),
@@ -147,6 +152,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  "interpolated to the cells (path relative to the case file); "
                                  "replaces ice.thickness and ice.concentration; see "
                                  "docs/forcing.md"),
+        "thickness_meaning": Key(str, "auto", choices=("auto", "cell_mean", "ice_covered"),
+                                 doc="what ice.file's thickness is: cell_mean, the ice "
+                                     "volume per cell area (CICE hi, vice; SIMIP sivol; "
+                                     "CMIP5 sit), or ice_covered, the thickness of the "
+                                     "ice-covered part (SIMIP sithick); auto: from its CF "
+                                     "cell_methods, else its name (docs/forcing.md)"),
         "enabled": Key(bool, True, doc="false: no ice, the tide model runs alone"),
         "pattern": Key(str, "uniform", choices=("uniform", "ramp_x", "square",
                                                   "slotted_cylinder"),

@@ -75,6 +75,7 @@ def write_ice(path: Path) -> None:
     ds = xr.Dataset(
         {"thickness": (("lat", "lon"), thick.astype(np.float32),
                        {"units": "m", "standard_name": "sea_ice_thickness",
+                        "cell_methods": "area: mean where sea_ice",   # h_i, not N h_i
                         "long_name": "ice thickness h_i (stand-in)"}),
          "concentration": (("lat", "lon"), conc.astype(np.float32),
                            {"units": "1", "standard_name": "sea_ice_area_fraction",

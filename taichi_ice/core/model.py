@@ -115,6 +115,19 @@ def _worst_particle(g: ti.template(), p: ti.template(), dt: float, out: ti.templ
             out[1] = k
 
 
+def particle_area(g, y, sx: float, sy: float) -> np.ndarray:
+    """The area (m2) each particle of the seeding lattice stands for: its sx x sy cell of
+    the lattice, on a lonlat grid (``g.metric``) that cell's true area on the sphere,
+    R sx / cos(lat0) (sin lat_n - sin lat_s), whose rows telescope to the grid cell's
+    R^2 dlon (sin lat_n - sin lat_s) (:func:`taichi_ice.domain.lonlat.cell_area`); so a
+    cell of thickness h holds h times its area of ice, to round-off."""
+    if not g.metric:
+        return np.full(np.shape(y), sx * sy)
+    south = g.lat_min_rad + (np.asarray(y) - 0.5 * sy) / g.radius
+    north = g.lat_min_rad + (np.asarray(y) + 0.5 * sy) / g.radius
+    return g.radius * sx / g.cos_lat0 * (np.sin(north) - np.sin(south))
+
+
 class Model:
     """Particles, grid and the half-step sequence of one case.
 
@@ -133,7 +146,7 @@ class Model:
         self.start = start_datetime(cfg)
         self.ice_enabled = cfg["ice"]["enabled"]
         self.domain = dom = make_domain(cfg)        # basin, lonlat or the Arctic
-        self.geography = geo = dom.geography        # None for a basin
+        self.geography = dom.geography              # None for a basin
         mask, h_cell, n_cell = dom.initial_ice(mask, (nx, ny))
         pattern = dom.idealised and cfg["ice"]["pattern"] != "uniform"
         if pattern:                                 # the grid's share of the shape
@@ -236,8 +249,7 @@ class Model:
         rho = self.phys.rho_ice
         sx, sy = dx / npc, dy / npc
         dens = rho * h0 * n0
-        area = sx * sy * (np.cos(np.radians(geo.lat_min) + y / EARTH_RADIUS)
-                          / math.cos(math.radians(geo.lat0)) if g.metric else 1.0)
+        area = particle_area(g, y, sx, sy)
         l0 = cfg["particles"]["smoothing_factor"] * math.sqrt(sx * sy)
         p.put(x=x, y=y, u=0.0, v=0.0, mass=dens * area, ice_thickness=h0,
               concentration=n0, density=dens, density0=dens, smoothing_length=l0,
@@ -278,13 +290,16 @@ class Model:
         return self._file_points((np.arange(g.nx) + 0.5) * g.dx, (np.arange(g.ny) + 0.5) * g.dy)
 
     def _ice_from_file(self, path: str):
-        from ..forcing.gridded import read_ice_netcdf
+        """(h_i, N) of the cells from ``ice.file``, its thickness read by its meaning
+        (``ice.thickness_meaning``; :mod:`taichi_ice.forcing.ice`)."""
+        from ..forcing.ice import read_ice_netcdf
         X, Y = self.cell_positions()
         water = self.land_mask == 0
         h = np.zeros(X.shape)
         n = np.zeros(X.shape)
-        h[water], n[water] = read_ice_netcdf(path, "ice.file", self.coords, X[water],
-                                             Y[water])
+        h[water], n[water] = read_ice_netcdf(
+            path, "ice.file", self.coords, X[water], Y[water],
+            meaning=self.cfg["ice"]["thickness_meaning"], start=self.start)
         return h, n
 
     def update_forcing(self) -> None:

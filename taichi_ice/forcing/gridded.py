@@ -4,7 +4,8 @@
   time-dependent, on an x/y grid in metres or a longitude/latitude grid in degrees, as a
   :class:`GriddedForcing` (bilinear in space, linear in time);
 * :func:`read_ice_netcdf` -- a gridded initial ice thickness and concentration,
-  interpolated to the model's water cells.
+  interpolated to the model's water cells (:mod:`taichi_ice.forcing.ice`, which reads
+  the thickness by its meaning).
 
 Every file is checked when it is read, as :mod:`taichi_ice.forcing.units` describes (its
 units, times and calendars are read there); here the 1-D horizontal coordinates, the
@@ -37,8 +38,6 @@ _VECTOR_VARS = {
                 (("v", "vo", "water_v"), ("northward_sea_water_velocity",
                                           "sea_water_y_velocity"))),
 }
-_THICKNESS_VAR = (("thickness", "sit", "hi", "ice_thickness"), ("sea_ice_thickness",))
-_CONCENTRATION_VAR = (("concentration", "sic", "aice", "siconc"), ("sea_ice_area_fraction",))
 
 
 def _open(path, key):
@@ -501,68 +500,8 @@ def _interp_finite(path, key, xa, ya, name, flat, idx, w, px, py) -> np.ndarray:
     return (np.where(finite, vals, 0.0) * wf).sum(axis=0) / total
 
 
-def read_ice_netcdf(path, key: str, coords: str, px, py) -> tuple[np.ndarray, np.ndarray]:
-    """Read an initial ice thickness and concentration field and interpolate it to points.
-
-    Parameters
-    ----------
-    path : str or Path
-        NetCDF file with thickness (names thickness, sit, hi, ice_thickness, or
-        standard_name sea_ice_thickness; units any UDUNITS length: m, cm, ...) and
-        concentration (names
-        concentration, sic, aice, siconc, or standard_name sea_ice_area_fraction; units
-        ``1``/``""`` (fraction) or ``%``/``percent``) on dims (y, x) or (lat, lon), or with
-        a length-1 time dimension.
-    key : str
-        The case key naming the file, for messages.
-    coords : {"xy", "lonlat"}
-        The model grid's coordinates; the file's must match.
-    px, py : array_like
-        Target points (water cells) in the file's coordinates, of one shape.
-
-    Returns
-    -------
-    thickness, concentration : np.ndarray
-        Of the points' shape: thickness >= 0 in m, concentration in [0, 1].  Bilinear;
-        NaN corners are left out and the remaining weights renormalised.
-
-    Raises
-    ------
-    ConfigError
-        For a missing, unreadable or bad file, a point outside its grid or with no
-        finite value around it, a negative thickness or a concentration outside [0, 1].
-    """
-    _check_mode("wind", coords)
-    ds = _open(path, key)
-    with ds:
-        xa, ya = _axes(ds, path, key, coords)
-        hname = _find_var(ds, path, key, _THICKNESS_VAR, "ice thickness")
-        cname = _find_var(ds, path, key, _CONCENTRATION_VAR, "ice concentration")
-        fields = {}
-        for name, table, allowed, what, target in (
-                (hname, _THICKNESS_UNITS, _LENGTH_ALLOWED, "ice thickness", "m"),
-                (cname, _FRACTION_UNITS, "'1' or '' (fraction) or '%'/'percent'",
-                 "ice concentration", None)):
-            tdim, _, squeeze = _layout(ds, path, key, name, xa, ya)
-            if tdim is not None:
-                raise _fail(path, key, f"variable '{name}' has {ds[name].sizes[tdim]} time "
-                            "records; allowed: one (an initial state)")
-            convert = _units_converter(path, key, ds[name], table, allowed, what, target)
-            fields[name] = convert(_load(path, key, ds[name], None, xa, ya, squeeze, None)[0])
-    idx, w, shape = _locate(path, key, xa, ya, px, py, coords == "lonlat")
-    h = _interp_finite(path, key, xa, ya, hname, fields[hname].ravel(), idx, w, px, py)
-    a = _interp_finite(path, key, xa, ya, cname, fields[cname].ravel(), idx, w, px, py)
-    u = xa.unit
-    neg = np.flatnonzero(~((h >= 0.0) & (h <= THICKNESS_LIMIT)))
-    if neg.size:
-        k = int(neg[0])
-        raise _fail(path, key, f"variable '{hname}' = {h[k]:.6g} m at point {k} "
-                    f"({xa.label}={np.ravel(px)[k]:.9g} {u}, {ya.label}={np.ravel(py)[k]:.9g} "
-                    f"{u}); allowed: thickness in [0, {THICKNESS_LIMIT:g}] m")
-    off = np.flatnonzero((a < -1e-6) | (a > 1.0 + 1e-6))
-    if off.size:
-        k = int(off[0])
-        raise _fail(path, key, f"variable '{cname}' = {a[k]:.6g} (as a fraction) at point {k} "
-                    f"({xa.label}={np.ravel(px)[k]:.9g} {u}, {ya.label}={np.ravel(py)[k]:.9g} "
-                    f"{u}); allowed: concentration in [0, 1] (or [0, 100] with units '%')")
-    return h.reshape(shape), np.clip(a, 0.0, 1.0).reshape(shape)
+def read_ice_netcdf(*args, **kwargs):
+    """The initial-ice reader, :func:`taichi_ice.forcing.ice.read_ice_netcdf` (kept
+    importable from here)."""
+    from .ice import read_ice_netcdf as read
+    return read(*args, **kwargs)

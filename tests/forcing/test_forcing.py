@@ -554,6 +554,7 @@ AC = (0.5, 2e-6, -3e-6)
 
 
 def ice_file(path, h=None, c=None, hunits="cm", cunits="%", time=False, lonlat=False):
+    """sithick/siconc: SIMIP's thickness of the ice-covered part, read as it is."""
     x = np.linspace(0.0, 40e3, 5)
     y = np.linspace(0.0, 30e3, 4)
     Y, X = np.meshgrid(y, x, indexing="ij")
@@ -570,7 +571,7 @@ def ice_file(path, h=None, c=None, hunits="cm", cunits="%", time=False, lonlat=F
         hv, cv = (hv[0], hv[1][..., ::-1, :], hv[2]), (cv[0], cv[1][..., ::-1, :], cv[2])
     else:
         coords = {"x": ("x", x, {"units": "m"}), "y": ("y", y, {"units": "m"})}
-    ds = xr.Dataset({"sit": hv, "sic": cv}, coords=coords)
+    ds = xr.Dataset({"sithick": hv, "siconc": cv}, coords=coords)
     if time:
         ds = ds.assign_coords(time=("time", [0.0], {"units": "days since 2000-01-01"}))
     ds.to_netcdf(path)
@@ -630,7 +631,7 @@ def test_ice_bad(tmp_path):
     # non-finite run (exit 3); it is a bad input (issue 18, fault 7)
     p = ice_file(tmp_path / "huge.nc", h=np.full((4, 5), 1e300), hunits="m")
     expect_error(lambda: read_ice_netcdf(p, key, "xy", [5e3], [5e3]), p, key,
-                 "'sit' = 1e+300 m at point 0")
+                 "'sithick' = 1e+300 m at point 0")
     p = ice_file(tmp_path / "thick.nc", h=np.full((4, 5), 100.0), hunits="m")
     assert read_ice_netcdf(p, key, "xy", [5e3], [5e3])[0][0] == 100.0
     p = ice_file(tmp_path / "conc.nc", c=np.full((4, 5), 1.5), cunits="1")
@@ -642,8 +643,8 @@ def test_ice_bad(tmp_path):
     expect_error(lambda: read_ice_netcdf(p, key, "xy", [5e3], [5e3]), p, key,
                  "units 'kg'; allowed: '1' or ''")
     p = tmp_path / "two.nc"
-    xr.Dataset({"sit": (("time", "y", "x"), np.ones((2, 2, 2)), {"units": "m"}),
-                "sic": (("time", "y", "x"), np.ones((2, 2, 2)), {"units": "1"})},
+    xr.Dataset({"sithick": (("time", "y", "x"), np.ones((2, 2, 2)), {"units": "m"}),
+                "siconc": (("time", "y", "x"), np.ones((2, 2, 2)), {"units": "1"})},
                coords={"time": ("time", [0.0, 1.0], {"units": "days since 2000-01-01"}),
                        "x": ("x", [0.0, 1.0], {"units": "m"}),
                        "y": ("y", [0.0, 1.0], {"units": "m"})}).to_netcdf(p)

@@ -48,7 +48,10 @@ def test_files_reproduce_the_uniform_keys(cpu_arch, tmp_path):
     _vector_file(tmp_path / "wind.nc", 10.0, -4.0, "wind")
     _vector_file(tmp_path / "cur.nc", 0.1, 0.05, "current")
     X, Y = np.meshgrid(np.linspace(-500, 20500, 8), np.linspace(-500, 16500, 7))
-    xr.Dataset({"thickness": (("y", "x"), np.full(X.shape, 30.0), {"units": "cm"}),
+    # the thickness of the ice-covered part, as ice.thickness is (CF: mean where sea_ice)
+    xr.Dataset({"thickness": (("y", "x"), np.full(X.shape, 30.0),
+                              {"units": "cm", "standard_name": "sea_ice_thickness",
+                               "cell_methods": "area: mean where sea_ice"}),
                 "concentration": (("y", "x"), np.full(X.shape, 80.0), {"units": "%"})},
                coords={"x": ("x", X[0], {"units": "m"}), "y": ("y", Y[:, 0], {"units": "m"})}
                ).to_netcdf(tmp_path / "ice.nc")
