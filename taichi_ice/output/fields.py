@@ -21,11 +21,11 @@ import xarray as xr
 
 from ..domain.base import domain_of
 from .records import Layout, RecordStream, Writer
-from .registry import (IDENT_ATTRS, PARTICLE_VARS, SINGLE, SOLVER_DTYPES, SOLVER_VARS,
-                       TRACK_VARS)
-from .variables import (_attrs, axes, axis_attrs, crs_attrs, dims_of, field_attrs, field_names,
-                        lonlat_of, position_attrs, solver_names, static_fields, time_attrs,
-                        var_attrs)
+from .registry import (FILL_VALUE, IDENT_ATTRS, PARTICLE_VARS, SINGLE, SOLVER_DTYPES,
+                       SOLVER_VARS, TRACK_VARS)
+from .variables import (_attrs, axes, axis_attrs, crs_attrs, dims_of, field_names,
+                        file_vars, ice_present, lonlat_of, position_attrs, solver_names,
+                        static_fields, time_attrs, var_attrs)
 
 
 def solver_record(model) -> dict:
@@ -102,9 +102,13 @@ class FieldLayout(Layout):
         self.static = static_fields(model)
         self.geographic = domain_of(model).lonlat_2d       # 2-D lon, lat: coordinates
         self.shape = tuple(len(self.axes[d]) for d in self.dims)
+        self.vars = file_vars(model, names, self.static)   # names, attrs, mask in the file
+
+    def dtype(self, name: str) -> str:
+        return "f4" if name in SINGLE else "f8"
 
     def check(self, nc, path: Path) -> None:
-        for k in self.names:
+        for k in (self.vars[n].name for n in self.names):
             if k not in nc.variables or nc[k].shape[1:] != self.shape:
                 raise ValueError(f"{path}: no variable {k} of shape {self.shape}; it is not "
                                  "the output of this run")
@@ -151,23 +155,29 @@ class FieldLayout(Layout):
             var[...] = vals
         chunks = (1,) + tuple(tile(n) for n in self.shape)
         for name in self.names:
-            var = nc.createVariable(name, "f4" if name in SINGLE else "f8",
-                                    ("time",) + self.dims, zlib=COMPLEVEL > 0,
-                                    complevel=COMPLEVEL, shuffle=True, chunksizes=chunks)
-            var.setncatts(field_attrs(self.model, name, self.static))
+            fv, dtype = self.vars[name], self.dtype(name)
+            fill = np.dtype(dtype).type(FILL_VALUE) if fv.ice_only else None
+            var = nc.createVariable(fv.name, dtype, ("time",) + self.dims, zlib=COMPLEVEL > 0,
+                                    complevel=COMPLEVEL, shuffle=True, chunksizes=chunks,
+                                    fill_value=fill)
+            var.setncatts(fv.attrs)
         for name in self.scalars:
             var = nc.createVariable(name, SOLVER_DTYPES[name], ("time",))
             var.setncatts(_attrs(SOLVER_VARS[name]))
 
     def put(self, nc, k: int, rec: dict) -> None:
+        """Write record ``rec`` (:meth:`FieldSeries.record`'s: as the file holds it)."""
         nc["time"][k] = rec["time"]
-        for name in self.names + self.scalars:
+        for name in self.names:
+            nc[self.vars[name].name][k] = rec[name]
+        for name in self.scalars:
             nc[name][k] = rec[name]
 
     def get(self, nc, k: int) -> dict:
+        """Record ``k`` of ``nc`` as :meth:`put` takes it (raw: fill values kept)."""
         rec = {"time": float(nc["time"][k])}
         for name in self.names:
-            rec[name] = nc[name][k]
+            rec[name] = nc[self.vars[name].name][k]
         for name in self.scalars:                  # (absent from a run's older files)
             rec[name] = nc[name][k] if name in nc.variables else 0
         return rec
@@ -242,10 +252,13 @@ class FieldSeries(_Series):
         self.attrs = dict(self.stream.attrs if self.stream is not None else attrs)
 
     def record(self, time: float, snap: dict[str, np.ndarray]) -> dict:
-        """The record of ``snap`` at ``time``: its variables of this file, the solver
-        diagnostics (0 if not given)."""
+        """The record of ``snap`` at ``time``: its variables of this file as the file
+        holds them (in its units; the ice velocity, and with SIMIP names every "where
+        sea_ice" variable, the fill value where there is no ice), the solver diagnostics
+        (0 if not given)."""
         rec = {"time": float(time)}
-        rec.update({k: snap[k] for k in self.names})
+        ice = ice_present(snap)
+        rec.update({k: self.layout.vars[k].encode(snap[k], ice) for k in self.names})
         rec.update({k: snap.get(k, 0) for k in self.scalars})
         return rec
 
@@ -256,12 +269,17 @@ class FieldSeries(_Series):
         """The records in memory as the file would hold them, before CF decoding."""
         dims = ("time",) + self.layout.dims
         lay, recs = self.layout, self.memory or []
-        empty = {k: np.zeros((0,) + lay.shape, "f4" if k in SINGLE else "f8")
-                 for k in lay.names}
-        data = {k: (dims, np.stack([r[k] for r in recs]).astype(
-                    "f4" if k in SINGLE else "f8") if recs else empty[k],
-                    field_attrs(self.model, k, lay.static))
-                for k in lay.names}
+
+        def values(k):
+            if not recs:
+                return np.zeros((0,) + lay.shape, lay.dtype(k))
+            return np.stack([r[k] for r in recs]).astype(lay.dtype(k))
+
+        def attrs(k):
+            fv = lay.vars[k]
+            return {**fv.attrs, "_FillValue": np.dtype(lay.dtype(k)).type(FILL_VALUE)} \
+                if fv.ice_only else dict(fv.attrs)
+        data = {lay.vars[k].name: (dims, values(k), attrs(k)) for k in lay.names}
         data.update({k: (("time",), np.asarray([r[k] for r in recs], dtype=SOLVER_DTYPES[k]),
                          _attrs(SOLVER_VARS[k])) for k in lay.scalars})
         data.update({k: v for k, v in lay.static.items()

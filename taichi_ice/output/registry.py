@@ -31,6 +31,16 @@ FIELD_VARS = {
     "total_deformation": ("s-1", "total deformation rate sqrt(divergence^2 + shear^2)", ""),
 }
 ICE_FIELDS = tuple(FIELD_VARS)
+# "where there is ice", at the cell centres where the fields are written: the cell's
+# concentration N (the grid's, from the particles) above ICE_PRESENT -- any ice at all, as
+# SIMIP's "area: mean where sea_ice (comment: mask=siconc)".  The ice velocity is written
+# only there (ICE_ONLY), FILL_VALUE (CMIP's 1e20, the variables' _FillValue) elsewhere:
+# in open water the grid's velocity is that of no ice, which no average should take in
+ICE_PRESENT = 0.0
+FILL_VALUE = 1e20
+ICE_ONLY = ("u", "v")
+ICE_ONLY_COMMENT = ("written where the cell has ice (concentration > 0); _FillValue "
+                    "elsewhere")
 # diagnostics stored in single precision (7 digits; halves their share of fields.nc)
 SINGLE = ("strength", "divergence", "shear", "total_deformation")
 OCEAN_VARS = {
@@ -76,3 +86,30 @@ EASTWARD = {"sea_ice_x_velocity": "eastward_sea_ice_velocity",
             "sea_ice_y_velocity": "northward_sea_ice_velocity",
             "sea_water_x_velocity": "eastward_sea_water_velocity",
             "sea_water_y_velocity": "northward_sea_water_velocity"}
+
+# output.names = "simip": the CMIP6/SIMIP names (Notz et al. 2016, Geosci. Model Dev. 9,
+# 3427-3446, and the CMIP6 SIday/SImon tables) of the variables that have one -- native
+# name: (SIMIP name, units, long_name, standard_name, area's cell method, factor from
+# the native units, written only where there is ice).  The fields are snapshots, so
+# "time: point"; the other variables keep their names.
+SIMIP_VARS = {
+    "concentration": ("siconc", "%", "Sea-Ice Area Percentage (Ocean Grid)",
+                      "sea_ice_area_fraction", "mean where sea", 100.0, False),
+    "thickness": ("sivol", "m", "Sea-Ice Volume per Area", "sea_ice_thickness",
+                  "mean where sea", 1.0, False),
+    "ice_thickness": ("sithick", "m", "Sea-Ice Thickness", "sea_ice_thickness",
+                      "mean where sea_ice", 1.0, True),
+    "mass": ("simass", "kg m-2", "Sea-Ice Mass", "sea_ice_amount", "mean where sea", 1.0,
+             False),
+    "u": ("siu", "m s-1", "X-Component of Sea-Ice Velocity", "sea_ice_x_velocity",
+          "mean where sea_ice", 1.0, True),
+    "v": ("siv", "m s-1", "Y-Component of Sea-Ice Velocity", "sea_ice_y_velocity",
+          "mean where sea_ice", 1.0, True),
+    "strength": ("sicompstren", "N m-1", "Compressive Sea Ice Strength",
+                 "compressive_strength_of_sea_ice", "mean where sea_ice", 1.0, True),
+    "divergence": ("sidivvel", "s-1", "Divergence of the Sea-Ice Velocity Field",
+                   "divergence_of_sea_ice_velocity", "mean where sea_ice", 1.0, True),
+    "shear": ("sishearvel", "s-1", "Maximum Shear of Sea-Ice Velocity Field",
+              "maximum_over_coordinate_rotation_of_sea_ice_horizontal_shear_strain_rate",
+              "mean where sea_ice", 1.0, True),
+}

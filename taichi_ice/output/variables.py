@@ -20,7 +20,9 @@ import numpy as np
 
 from ..config import EARTH_RADIUS
 from ..domain.base import domain_of
-from .registry import EASTWARD, FIELD_VARS, ICE_FIELDS, OCEAN_VARS, REFERENCES, SOLVER_VARS
+from .registry import (EASTWARD, FIELD_VARS, FILL_VALUE, ICE_FIELDS, ICE_ONLY,
+                       ICE_ONLY_COMMENT, ICE_PRESENT, OCEAN_VARS, REFERENCES, SIMIP_VARS,
+                       SOLVER_VARS)
 
 
 def _attrs(entry: tuple) -> dict:
@@ -241,6 +243,77 @@ def field_attrs(model, name: str, static: dict) -> dict:
     if "cell_area" in static:
         a["cell_measures"] = "area: cell_area"
     return a
+
+
+class FileVar:
+    """How a field of the model is written in ``fields.nc``: the file's ``name``, its
+    ``attrs``, the ``factor`` from the model's units (100 for a percentage) and whether it
+    is written only where there is ice (``ice_only``: :data:`FILL_VALUE` elsewhere, the
+    variable's ``_FillValue``)."""
+
+    def __init__(self, name: str, attrs: dict, factor: float = 1.0, ice_only: bool = False):
+        self.name, self.attrs, self.factor, self.ice_only = name, attrs, factor, ice_only
+
+    def encode(self, values, ice) -> np.ndarray:
+        """The model's (ny, nx) values as the file holds them; ``ice`` (bool, same shape,
+        or None when the record has no concentration) where there is ice."""
+        out = np.asarray(values, dtype=float) * self.factor if self.factor != 1.0 \
+            else np.asarray(values)
+        if self.ice_only and ice is not None:
+            out = np.where(ice, out, FILL_VALUE)
+        return out
+
+
+def names_of(model) -> str:
+    """``output.names`` of the model's case: ``native`` or ``simip``."""
+    return model.cfg["output"].get("names", "native")
+
+
+def file_vars(model, names: tuple, static: dict) -> dict:
+    """{model's name: :class:`FileVar`} of the time-dependent fields ``names``: with
+    ``output.names = "simip"`` the SIMIP names, units and cell_methods
+    (:data:`taichi_ice.output.registry.SIMIP_VARS`) of those that have one."""
+    simip = names_of(model) == "simip"
+    out = {}
+    for name in names:
+        attrs = field_attrs(model, name, static)
+        if simip and name in SIMIP_VARS:
+            new, units, long_name, std, area, factor, ice_only = SIMIP_VARS[name]
+            std = EASTWARD.get(std, std) if domain_of(model).eastward else std
+            attrs.update(units=units, long_name=long_name, standard_name=std,
+                         cell_methods=f"area: {area} time: point")
+            if ice_only:
+                attrs["comment"] = ICE_ONLY_COMMENT
+            out[name] = FileVar(new, attrs, factor, ice_only)
+        else:
+            ice_only = name in ICE_ONLY
+            if ice_only:
+                attrs["comment"] = ICE_ONLY_COMMENT
+            out[name] = FileVar(name, attrs, 1.0, ice_only)
+    return out
+
+
+def ice_present(snap: dict):
+    """Where there is ice in a snapshot of (ny, nx) fields (its ``concentration`` above
+    :data:`ICE_PRESENT`), or None when it has no concentration."""
+    conc = snap.get("concentration")
+    return None if conc is None else np.asarray(conc) > ICE_PRESENT
+
+
+def native_fields(ds):
+    """A fields dataset with this package's names and units, whichever
+    ``output.names`` wrote it (the pictures read these): SIMIP names renamed back,
+    ``siconc`` from % to a fraction."""
+    back = {v[0]: k for k, v in SIMIP_VARS.items() if v[0] in ds.variables}
+    if not back:
+        return ds
+    ds = ds.rename(back)
+    for name in back.values():
+        factor = SIMIP_VARS[name][5]
+        if factor != 1.0:
+            ds[name] = (ds[name] / factor).assign_attrs(
+                {**ds[name].attrs, "units": FIELD_VARS[name][0]})
+    return ds
 
 
 def axes(model) -> dict:

@@ -182,7 +182,9 @@ def render_run(ds, cfg: dict, out: Path, particles: dict | None = None) -> list[
     """All pictures of a run into ``out``; returns their paths.  ``particles``: dict of
     numpy arrays (x, y, mass, density, ice_thickness, concentration); None reads
     ``out/particles.nc`` where it exists (no particle pictures otherwise)."""
+    from ..output.variables import native_fields
     out = Path(out)
+    ds = native_fields(ds)                           # output.names = "simip" too
     for old in out.glob("thickness_*.png"):         # no stale frames from an earlier run
         old.unlink()
     paths = []
