@@ -140,7 +140,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                      doc="the names of fields.nc's variables: this package's (thickness, "
                          "concentration, u, ...), or simip: the CMIP6/SIMIP names, units "
                          "and cell_methods (siconc in %, sithick, sivol, siu, siv, "
-                         "sidivvel, ...; docs/output.md)"),
+                         "sidivvel, sishevel, ...; docs/output.md)"),
         "combine": Key(bool, True, doc="at the end, combine the per-record files of "
                                        "records/ into fields.nc and tracks.nc; false: keep "
                                        "them (open with xr.open_mfdataset)"),

@@ -109,7 +109,7 @@ SIMIP_VARS = {
                  "compressive_strength_of_sea_ice", "mean where sea_ice", 1.0, True),
     "divergence": ("sidivvel", "s-1", "Divergence of the Sea-Ice Velocity Field",
                    "divergence_of_sea_ice_velocity", "mean where sea_ice", 1.0, True),
-    "shear": ("sishearvel", "s-1", "Maximum Shear of Sea-Ice Velocity Field",
+    "shear": ("sishevel", "s-1", "Maximum Shear of Sea-Ice Velocity Field",
               "maximum_over_coordinate_rotation_of_sea_ice_horizontal_shear_strain_rate",
               "mean where sea_ice", 1.0, True),
 }

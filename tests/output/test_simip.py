@@ -16,7 +16,7 @@ ATTRS = {"Conventions": "CF-1.8", "title": "t", "history": "h", "source": "s",
          "references": "r"}
 SIMIP_NAMES = {"concentration": "siconc", "thickness": "sivol", "ice_thickness": "sithick",
                "mass": "simass", "u": "siu", "v": "siv", "strength": "sicompstren",
-               "divergence": "sidivvel", "shear": "sishearvel"}
+               "divergence": "sidivvel", "shear": "sishevel"}
 
 
 def with_names(model, names):
