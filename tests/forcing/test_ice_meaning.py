@@ -256,8 +256,16 @@ def test_basin_starts_with_the_files_volume_and_its_fields_nc_too(cpu_arch, tmp_
         last = ds["thickness"].values[-1]
         assert (ds["concentration"].values[-1] < 1).any()
         assert not np.allclose(last, mean)        # the grid's P2G field, not the file's
-    m = Model(_case(BASIN, ice={"file": str(tmp_path / "a" / "fields.nc")}))
-    assert particle_volume(m) == pytest.approx(float(last.sum()) * DX * DX, rel=1e-12, abs=0)
+    b = Model(_case(BASIN, ice={"file": str(tmp_path / "a" / "fields.nc")}))
+    assert particle_volume(b) == pytest.approx(float(last.sum()) * DX * DX, rel=1e-12, abs=0)
+    # the same from a fields.nc with SIMIP names (sivol, siconc in %, sithick masked)
+    m.cfg = load_case(m.cfg, ["output.names='simip'"])
+    (tmp_path / "b").mkdir()
+    with write_fields(m, tmp_path / "b", 0.5, first_is_real=False) as ds:
+        assert "sivol" in ds and "thickness" not in ds
+        np.testing.assert_array_equal(ds["sivol"].values[-1], last)
+    c = Model(_case(BASIN, ice={"file": str(tmp_path / "b" / "fields.nc")}))
+    assert particle_volume(c) == pytest.approx(float(last.sum()) * DX * DX, rel=1e-12, abs=0)
 
 
 @pytest.mark.slow                   # 35 s here: the lonlat geography and its kernels
