@@ -273,7 +273,7 @@ def test_a_member_killed_half_way_continues_from_its_checkpoint(tmp_path, own_ta
             xr.open_dataset(tmp_path / "killed" / "fields.nc") as b:
         assert a.sizes["time"] == b.sizes["time"] == 4
         for v in ("thickness", "concentration", "u", "v"):
-            assert np.array_equal(a[v].values, b[v].values), v
+            assert np.array_equal(a[v].values, b[v].values, equal_nan=True), v
 
 
 @pytest.mark.slow
@@ -303,7 +303,8 @@ def test_four_members_on_two_workers_match_runs_alone(tmp_path, own_taichi):
         over["wind.perturbation"] = str(out / "perturbations" / over["wind.perturbation"])
         alone = _alone(case, over, tmp_path / f"alone{m.index}")
         for v in ("thickness", "concentration", "u", "v", "ice_thickness"):
-            assert np.array_equal(ds[v].sel(member=m.index).values, alone.fields[v].values), v
+            assert np.array_equal(ds[v].sel(member=m.index).values, alone.fields[v].values,
+                                  equal_nan=True), v   # u, v: NaN in open water
         with xr.open_dataset(tmp_path / f"alone{m.index}" / "series_P.nc") as s:
             assert np.array_equal(ds["series_thickness"].sel(member=m.index, station="P")
                                   .values, s["thickness"].values)
