@@ -262,11 +262,14 @@ def _locate(path, key, xa: _Axis, ya: _Axis, px, py, lonlat: bool):
 
 
 class _Prepared:
-    """One set of target points: window-local corner nodes, weights and the turning."""
-    __slots__ = ("component", "idx", "w", "turn", "comps", "active", "shape", "cache")
+    """One set of target points: their nodes (file rows, cols and window-local flat
+    indices, (4, n)), weights and turning."""
+    __slots__ = ("component", "rows", "cols", "idx", "w", "turn", "comps", "active", "shape",
+                 "cache")
 
-    def __init__(self, component, idx, w, turn, comps, active, shape):
-        self.component, self.idx, self.w, self.turn = component, idx, w, turn
+    def __init__(self, component, rows, cols, idx, w, turn, comps, active, shape):
+        self.component, self.rows, self.cols, self.idx = component, rows, cols, idx
+        self.w, self.turn = w, turn
         self.comps, self.active, self.shape = comps, active, shape
         self.cache: dict[int, np.ndarray] = {}
 
@@ -420,10 +423,15 @@ class GriddedForcing:
                 rows, cols = np.concatenate([rows.ravel(), r]), np.concatenate([cols.ravel(), c])
             win = _Window(self.grid.shape, rows, cols, margin, self.grid.periodic)
             self._window, self._scan, self._raw = win, {}, {}
+            for p in self._prepared.values():        # the points already prepared
+                p.idx = win.local(p.rows, p.cols)
+                p.cache.clear()
+            todo = sorted({c for p in self._prepared.values() for c in p.comps} | set(comps))
+            comps = tuple(todo)
         todo = [c for c in comps if c not in self._scan]
         if todo:
             nrec = len(self._t)
-            block = max(1, int(2 ** 23 // max(1, win.size)))       # ~64 MB of float64
+            block = max(1, int(2 ** 21 // max(1, win.size)))       # ~16 MB of float64
             limit = SPEED_LIMIT[self.kind]
             for c in todo:
                 nan_count = np.zeros(win.size, np.int64)
@@ -545,7 +553,8 @@ class GriddedForcing:
         dry = np.flatnonzero(~some)
         if dry.size:
             self._fill(dry, idx, wl, rows, cols, land, win, ax, ay, points, comps)
-        self._prepared[name] = _Prepared(component, idx, wl, turn, comps, active, shape)
+        self._prepared[name] = _Prepared(component, rows, cols, idx, wl, turn, comps, active,
+                                         shape)
 
     def _fill(self, dry, idx, wl, rows, cols, land, win, ax, ay, points, comps):
         """Points with only land around them take the nearest source water node."""
@@ -576,6 +585,8 @@ class GriddedForcing:
                         f"{howfar} away; allowed: forcing.fill_distance = "
                         f"{self.fill_distance:g} model cells")
         idx[:, dry] = wet_nodes[near][None, :]
+        rows[:, dry] = r[wet_nodes[near]][None, :]
+        cols[:, dry] = c[wet_nodes[near]][None, :]
         wl[:, dry] = 0.0
         wl[0, dry] = 1.0
 

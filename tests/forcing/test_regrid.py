@@ -542,3 +542,20 @@ def test_a_current_whose_land_reaches_too_far_is_refused(tmp_path, capsys, monke
     assert str(cur) in err and "(current.file)" in err and "around point" in err
     assert "model cells away; allowed: forcing.fill_distance = 0.1 model cells" in err
     assert not out.exists()
+
+
+def test_points_prepared_before_the_window_grows_keep_their_values(tmp_path):
+    """The reader's window grows when later points need other rows and columns: the
+    points prepared before keep their values."""
+    fu, fv = linear(40.0, 30.0, WU), linear(40.0, 30.0, WV)
+    p = era5(tmp_path / "f.nc", fu, fv, step=1.0, hours=(0, 1, 2, 3))
+    f = read_vector_netcdf(p, KEY, "wind", START_2005, 3 * 3600.0, "lonlat")
+    X1, Y1 = np.meshgrid([10.2, 11.7], [20.3, 21.1])
+    f.prepare("a", X1, Y1, "u")
+    np.testing.assert_allclose(f.at(0.0, "a"), fu(X1, Y1), atol=1e-9)
+    small = f._window.size
+    X2, Y2 = np.meshgrid([60.5, 70.1], [40.3, 50.9])
+    f.prepare("b", X2, Y2, "v")
+    assert f._window.size > small
+    np.testing.assert_allclose(f.at(9000.0, "a"), fu(X1, Y1), atol=1e-9)
+    np.testing.assert_allclose(f.at(9000.0, "b"), fv(X2, Y2), atol=1e-9)
