@@ -436,11 +436,17 @@ def _crs(path, key, ds, names):
 _ANGLE_NAMES = ("angle", "anglet", "angle_t", "angleu")
 
 
-def _angle(path, key, ds, dims):
-    """A curvilinear grid's angle variable (radians, (ny, nx)) on ``dims``, or None."""
-    for name in ds.variables:
+def _angle(path, key, ds, dims, lon_name):
+    """A curvilinear grid's angle variable (radians, (ny, nx)) on ``dims``, or None: CICE's
+    ANGLET with T-point longitudes (TLON), else ANGLE (its U points) or angle."""
+    lower = {str(n).lower(): str(n) for n in ds.variables}
+    order = (("anglet", "angle_t") if lon_name.lower() == "tlon" else ()) + _ANGLE_NAMES
+    for key_name in order:
+        name = lower.get(key_name)
+        if name is None:
+            continue
         var = ds[name]
-        if str(name).lower() in _ANGLE_NAMES and tuple(map(str, var.dims)) == dims:
+        if tuple(map(str, var.dims)) == dims:
             units = str(var.attrs.get("units", "radians")).strip().lower()
             if units in ("radian", "radians", "rad", ""):
                 factor = 1.0
@@ -457,10 +463,27 @@ def source_grid(ds, path, key, names, frame: ModelFrame, stdnames) -> SourceGrid
     """The grid of the file's variables ``names`` (a dict component -> name), checked
     against the model's ``frame``; ``stdnames`` their standard names (the frame of the
     components: eastward_* is east, x_* the grid's own)."""
+    # the variable's own CF coordinates first (CICE's uvel: "ULON ULAT", not TLON)
+    uvar = ds[names["u"]]            # (xarray moves the attribute into the encoding)
+    listed = str(uvar.attrs.get("coordinates") or uvar.encoding.get("coordinates")
+                 or "").split()
+    own = [n for n in listed if n in ds.variables]
+    for n in own:
+        std = ds[n].attrs.get("standard_name")
+        low = n.lower()
+        if std == "longitude" or low.endswith("lon") or low.startswith("lon"):
+            ds_lon = n
+            break
+    else:
+        ds_lon = None
+    ds_lat = next((n for n in own if ds[n].attrs.get("standard_name") == "latitude"
+                   or n.lower().endswith("lat") or n.lower().startswith("lat")), None)
     found = {"x": _find(ds, ("x", "xc"), ("projection_x_coordinate",)),
              "y": _find(ds, ("y", "yc"), ("projection_y_coordinate",)),
              "lon": _find(ds, ("lon", "longitude", "nav_lon", "tlon", "ulon"), ("longitude",)),
              "lat": _find(ds, ("lat", "latitude", "nav_lat", "tlat", "ulat"), ("latitude",))}
+    if ds_lon and ds_lat:
+        found["lon"], found["lat"] = ds_lon, ds_lat
     var = ds[names["u"]]
     vdims = tuple(map(str, var.dims))
     east = any(s and s.startswith(("eastward", "northward")) for s in stdnames)
@@ -510,7 +533,7 @@ def source_grid(ds, path, key, names, frame: ModelFrame, stdnames) -> SourceGrid
                             f"{found['lat']}")
             lon = _axis(path, key, ds, found["lon"], "lon", "deg")
             lat = _axis(path, key, ds, found["lat"], "lat", "deg")
-            angle = _angle(path, key, ds, dims)
+            angle = _angle(path, key, ds, dims, found["lon"])
             grid_frame = "east" if east else ("grid" if gridwise or angle is not None
                                               else "east")
             return CurvilinearGrid((found["lon"], found["lat"]), dims, lon, lat, grid_frame,

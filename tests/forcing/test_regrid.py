@@ -280,8 +280,15 @@ def curvilinear(path, fu, fv, lon0, lat0, frame, theta=30.0, step=0.2, n=(40, 44
             "v10": (("nj", "ni"), v, dict(attrs, standard_name=std[1])),
             "TLON": (("nj", "ni"), np.mod(lon, 360.0), {"units": "degrees_east"}),
             "TLAT": (("nj", "ni"), lat, {"units": "degrees_north"})}
-    if frame == "angle":
+    if frame in ("angle", "cice"):
         data["ANGLE"] = (("nj", "ni"), angle, {"units": "radians"})
+    if frame == "cice":       # CICE: T points first, the vectors on U points (ULON, ULAT)
+        data = {"TLON": (("nj", "ni"), np.mod(lon - 0.1, 360.0), {"units": "degrees_east"}),
+                "TLAT": (("nj", "ni"), lat - 0.1, {"units": "degrees_north"}),
+                "ANGLET": (("nj", "ni"), angle + 0.3, {"units": "radians"}),
+                "ULON": data.pop("TLON"), "ULAT": data.pop("TLAT"), **data}
+        for n in ("u10", "v10"):
+            data[n][2]["coordinates"] = "ULON ULAT"
     xr.Dataset(data).to_netcdf(path)
     return path
 
@@ -299,7 +306,7 @@ DOMAINS = {"across 0": (-1.5, 1.5, 50.0, 51.5), "across 180": (178.0, 182.0, 64.
 @pytest.mark.parametrize("domain", sorted(DOMAINS))
 @pytest.mark.parametrize("layout", ["era5 0..360", "era5 -180..180", "era5 packed",
                                     "curvilinear east", "curvilinear angle",
-                                    "curvilinear grid"])
+                                    "curvilinear grid", "curvilinear cice"])
 def test_lonlat_layouts_give_the_field_at_the_faces(tmp_path, domain, layout):
     """ERA5's 0 .. 359.5 and -180 .. 179.5 global layouts (periodic: the domain crosses
     their seam at 0 or 180 degrees) and 2-D grids give the field at the faces: exactly
