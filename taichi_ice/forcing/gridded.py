@@ -722,7 +722,7 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     start = _aware(start)
     frame = ModelFrame(coords, crs)
     (uspec, vspec) = _VECTOR_VARS[kind]
-    ds = _open(path, key)
+    ds = _open_streaming(path, key)
     try:
         what = "wind" if kind == "wind" else "sea water velocity"
         names = {"u": _find_var(ds, path, key, uspec, f"eastward {what}"),
@@ -756,6 +756,25 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     return GriddedForcing(source=path, key=key, kind=kind, names=names, times=times,
                           grid=grid, components=comps, frame=frame, start=start,
                           fill_distance=fill_distance, cell=cell, handle=ds)
+
+
+CHUNK_CACHE = 8 * 2 ** 20     # bytes of HDF5 chunk cache per variable of a forcing file
+
+
+def _open_streaming(path, key):
+    """:func:`_open` with a small HDF5 chunk cache: the run reads each record once, in
+    order, so netCDF-C's default (64 MB a variable) only grows the memory with the
+    file's length until it is full."""
+    try:
+        import netCDF4
+    except ImportError:        # another engine reads it: nothing to set
+        return _open(path, key)
+    old = netCDF4.get_chunk_cache()
+    netCDF4.set_chunk_cache(CHUNK_CACHE, old[1], old[2])
+    try:
+        return _open(path, key)
+    finally:
+        netCDF4.set_chunk_cache(*old)
 
 
 class _DimLabel:

@@ -416,15 +416,23 @@ def _axis(path, key, ds, name, label, unit):
 
 
 def _crs(path, key, ds, names):
-    """The CRS of the file's grid_mapping (named by a variable in ``names``), or None."""
-    gm = None
+    """The CRS of the file's grid_mapping (named by the variables ``names``), or None."""
+    gms = []
     for n in names:
-        gm = ds[n].attrs.get("grid_mapping") or gm
-    if not gm:
+        var = ds[n]
+        gm = var.attrs.get("grid_mapping") or var.encoding.get("grid_mapping")
+        if gm:
+            gm = str(gm).split(":")[0].strip()
+            if gm not in ds.variables:
+                raise _fail(path, key, f"variable '{n}' has grid_mapping '{gm}', which names "
+                            "no variable of the file")
+            gms.append(gm)
+    if not gms:
         return None
-    gm = str(gm).split(":")[0].strip()
-    if gm not in ds.variables:
-        raise _fail(path, key, f"grid_mapping '{gm}' names no variable of the file")
+    if len(set(gms)) > 1:
+        raise _fail(path, key, f"the components have different grid_mappings "
+                    f"({', '.join(gms)}); allowed: one grid")
+    gm = gms[0]
     from pyproj import CRS
     try:
         return CRS.from_cf(dict(ds[gm].attrs))

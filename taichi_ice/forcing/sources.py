@@ -19,7 +19,6 @@ import math
 import numpy as np
 import taichi as ti
 
-from ..config import ConfigError
 from . import idealized
 
 

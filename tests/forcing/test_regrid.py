@@ -566,3 +566,50 @@ def test_points_prepared_before_the_window_grows_keep_their_values(tmp_path):
     assert f._window.size > small
     np.testing.assert_allclose(f.at(9000.0, "a"), fu(X1, Y1), atol=1e-9)
     np.testing.assert_allclose(f.at(9000.0, "b"), fv(X2, Y2), atol=1e-9)
+
+
+def _refused(fn, path, match):
+    with pytest.raises(ConfigError) as info:
+        fn()
+    msg = str(info.value)
+    assert "\n" not in msg and str(path) in msg and f"({KEY})" in msg, msg
+    assert match in msg, msg
+
+
+def test_bad_grids_are_refused_in_one_line(tmp_path):
+    """A grid_mapping naming no variable or no CRS, an angle in unknown units, a point
+    outside a 2-D grid, x/y without a grid_mapping on a lonlat case, lon/lat on a basin."""
+    fu, fv = linear(0.0, 50.0, WU), linear(0.0, 50.0, WV)
+    own = arctic_xy_file(tmp_path / "own.nc", fu, fv, dx=400e3)
+    ds = xr.open_dataset(own).load()
+    ds["u"].attrs["grid_mapping"] = "nowhere"
+    ds.to_netcdf(tmp_path / "gm.nc")
+    _refused(lambda: read_vector_netcdf(tmp_path / "gm.nc", KEY, "wind", None, 1.0, "lonlat"),
+             tmp_path / "gm.nc", "grid_mapping 'nowhere', which names no variable")
+    ds = xr.open_dataset(own).load()
+    ds["crs"].attrs = {"grid_mapping_name": "no_such_projection"}
+    ds.to_netcdf(tmp_path / "crs.nc")
+    _refused(lambda: read_vector_netcdf(tmp_path / "crs.nc", KEY, "wind", None, 1.0,
+                                        "lonlat"), tmp_path / "crs.nc",
+             "grid_mapping 'crs' is not a CRS pyproj can read")
+    ds = xr.open_dataset(own).load().drop_vars("crs")
+    for n in ("u", "v"):
+        del ds[n].attrs["grid_mapping"]
+    ds.to_netcdf(tmp_path / "plain.nc")
+    _refused(lambda: read_vector_netcdf(tmp_path / "plain.nc", KEY, "wind", None, 1.0,
+                                        "lonlat"), tmp_path / "plain.nc",
+             "without a grid_mapping but the case's grid is longitude/latitude")
+    cv = curvilinear(tmp_path / "cv.nc", fu, fv, 0.0, 50.0, "angle")
+    ds = xr.open_dataset(cv).load()
+    ds["ANGLE"].attrs["units"] = "gradians"
+    ds.to_netcdf(tmp_path / "angle.nc")
+    _refused(lambda: read_vector_netcdf(tmp_path / "angle.nc", KEY, "wind", None, 1.0,
+                                        "lonlat"), tmp_path / "angle.nc",
+             "angle variable 'ANGLE' has units 'gradians'; allowed: radians or degrees")
+    f = read_vector_netcdf(cv, KEY, "wind", None, 1.0, "lonlat")
+    _refused(lambda: f.prepare("u", [0.0, 9.0], [50.0, 50.0]), cv,
+             "point 1 at (lon=9 deg, lat=50 deg) is in none of the cells of its 2-D TLON/TLAT")
+    era = era5(tmp_path / "era5.nc", fu, fv)
+    _refused(lambda: read_vector_netcdf(era, KEY, "wind", START_2005, 1.0, "xy"), era,
+             "the file's grid is longitude/latitude (longitude, latitude) but the case's "
+             "grid is x/y in metres")
