@@ -110,7 +110,11 @@ def test_a_cut_classic_wind_file_is_a_one_line_error(tmp_path, fmt):
     v = 0 (the values past the end)."""
     whole = _wind(tmp_path / "w.nc", fmt)
     f = read_vector_netcdf(whole, "wind.file", "wind", None, 3600.0, "xy")
-    assert np.all(f._data["v"] == 5.0) and np.all(f._data["u"] == 15.0)
+    X, Y = np.meshgrid(np.arange(-5e3, 13.5e3, 500.0), np.arange(-5e3, 13.5e3, 500.0))
+    f.prepare("u", X, Y)
+    f.prepare("v", X, Y)
+    for t in (0.0, 1800.0, 3600.0):       # every node of every record the run reads
+        assert np.all(f.at(t, "v") == 5.0) and np.all(f.at(t, "u") == 15.0)
     cut = tmp_path / "cut.nc"
     cut.write_bytes(whole.read_bytes()[:-5800])
     with pytest.raises(ConfigError, match=r"cut\.nc \(wind\.file\): cut off: \d+ of the "
