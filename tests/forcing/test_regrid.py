@@ -504,13 +504,14 @@ def test_lonlat_coastal_case_runs_alike_from_every_layout(tmp_path, cpu_arch):
 
 
 def test_lonlat_model_takes_era5_wind_and_cmems_current_on_its_faces(tmp_path, cpu_arch):
-    """The Channel case built from an ERA5 -180 .. 179.5 wind and a CMEMS current with
-    NaN land: the grid's wind is the field at its faces, exactly (linear field), and its
-    current at the water faces within the coast's reach; land faces get 0."""
+    """The Channel case (across 0 degrees) built from an ERA5 0 .. 359.5 wind (its seam in
+    the domain) and a CMEMS current with NaN land: the grid's wind is the field at its
+    faces, exactly (a linear field), and its current at the water faces within the
+    coast's reach; land faces get 0."""
     from taichi_ice.core.model import Model
     fu, fv = linear(0.0, 50.25, WU), linear(0.0, 50.25, WV)
     cu, cv = linear(0.0, 50.0, CU), linear(0.0, 50.0, CV)
-    wind = era5(tmp_path / "e1.nc", fu, fv, step=0.5, west=-180.0)
+    wind = era5(tmp_path / "e0.nc", fu, fv, step=0.5)
     cur, land = cmems(tmp_path / "cmems.nc", cu, cv)
     m = Model(channel_case(tmp_path, wind, cur))
     (ux, uy), (vx, vy) = m.face_positions()
@@ -613,3 +614,20 @@ def test_bad_grids_are_refused_in_one_line(tmp_path):
     _refused(lambda: read_vector_netcdf(era, KEY, "wind", START_2005, 1.0, "xy"), era,
              "the file's grid is longitude/latitude (longitude, latitude) but the case's "
              "grid is x/y in metres")
+
+
+@pytest.mark.slow
+def test_a_month_of_hourly_era5_needs_the_memory_of_a_day():
+    """tools/forcing_rss.py: the peak RSS of reading 30 days of hourly ERA5 (0.5 deg here)
+    for the Arctic's faces is within 10 % of that of 1 day."""
+    import importlib.util
+    import tempfile
+    from pathlib import Path
+    tool = Path(__file__).resolve().parents[2] / "tools" / "forcing_rss.py"
+    spec = importlib.util.spec_from_file_location("forcing_rss", tool)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with tempfile.TemporaryDirectory() as tmp:
+        one, month = mod.measure([1, 30], 0.5, 50000.0, Path(tmp))
+    assert month["records"] == 721 and one["records"] == 25
+    assert month["rss_mib"] <= 1.1 * one["rss_mib"], (one, month)
