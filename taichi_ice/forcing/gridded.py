@@ -319,6 +319,14 @@ class _Window:
     def local(self, rows, cols):
         return (rows - self.r0) * self.width + self._colmap[cols]
 
+    def node_values(self, field) -> np.ndarray:
+        """A (ny, nx) field of the file's grid at the window's flat nodes (kept)."""
+        key = id(field)
+        if getattr(self, "_node_key", None) != key:
+            r, c = self.file_nodes()
+            self._node_key, self._node_vals = key, field[r, c]
+        return self._node_vals
+
     def file_nodes(self):
         """File (rows, cols) of the window's flat nodes."""
         cols = np.concatenate([np.arange(a, b) for a, b in self.cols])
@@ -509,6 +517,11 @@ class GriddedForcing:
         ax, ay = px.ravel()[active], py.ravel()[active]
         points = np.flatnonzero(active)
         grid = self.grid
+        if not points.size:                      # nothing needs a value: zeros
+            none = np.zeros((4, 0), int)
+            self._prepared[name] = _Prepared(component, none, none, none, np.zeros((4, 0)),
+                                             None, (component,), active, shape)
+            return
         rows, cols, w = grid.locate(self.source, self.key, self.frame, ax, ay)
         s = grid.grid_angle(self.frame, ax, ay, rows, cols, w)
         turns = s is not None or grid.node_angle() is not None
@@ -606,8 +619,7 @@ class GriddedForcing:
                     data = self._comp[c].read(k, k + 1, self._window)[0].ravel()
                     raw[c] = np.where(np.isnan(data), 0.0, data)
             if node is not None:                 # the grid's own x/y -> east/north
-                r, c = self._window.file_nodes()
-                a = node[r, c]
+                a = self._window.node_values(node)
                 u, v = raw["u"], raw["v"]
                 raw["u"], raw["v"] = u * np.cos(a) - v * np.sin(a), u * np.sin(a) + v * np.cos(a)
             self._raw[k] = raw
@@ -616,6 +628,8 @@ class GriddedForcing:
         return raw
 
     def _record(self, p: _Prepared, k: int) -> np.ndarray:
+        if not p.idx.size:
+            return np.zeros(p.active.size)
         vals = p.cache.get(k)
         if vals is None:
             raw = self._records(k)

@@ -340,8 +340,11 @@ class CurvilinearGrid(SourceGrid):
     def node_angle(self):
         if self.frame != "grid":
             return None
-        if self._angle is not None:
-            return self._angle
+        if self._angle is None:
+            self._angle = self._line_angle()
+        return self._angle
+
+    def _line_angle(self):
         lon, lat = self.lon, self.lat          # along i, centred (one-sided at the ends)
         if self.periodic:
             lo0, la0 = np.roll(lon, 1, axis=1), np.roll(lat, 1, axis=1)

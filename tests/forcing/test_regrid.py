@@ -631,3 +631,5 @@ def test_a_month_of_hourly_era5_needs_the_memory_of_a_day():
         one, month = mod.measure([1, 30], 0.5, 50000.0, Path(tmp))
     assert month["records"] == 721 and one["records"] == 25
     assert month["rss_mib"] <= 1.1 * one["rss_mib"], (one, month)
+    f.prepare("none", X2, Y2, "u", water=np.zeros(X2.shape, bool))   # all land: zeros
+    np.testing.assert_array_equal(f.at(9000.0, "none"), np.zeros(X2.shape))
