@@ -306,7 +306,8 @@ DOMAINS = {"across 0": (-1.5, 1.5, 50.0, 51.5), "across 180": (178.0, 182.0, 64.
 @pytest.mark.parametrize("domain", sorted(DOMAINS))
 @pytest.mark.parametrize("layout", ["era5 0..360", "era5 -180..180", "era5 packed",
                                     "curvilinear east", "curvilinear angle",
-                                    "curvilinear grid", "curvilinear cice"])
+                                    "curvilinear grid", "curvilinear cice",
+                                    "curvilinear global"])
 def test_lonlat_layouts_give_the_field_at_the_faces(tmp_path, domain, layout):
     """ERA5's 0 .. 359.5 and -180 .. 179.5 global layouts (periodic: the domain crosses
     their seam at 0 or 180 degrees) and 2-D grids give the field at the faces: exactly
@@ -320,6 +321,16 @@ def test_lonlat_layouts_give_the_field_at_the_faces(tmp_path, domain, layout):
         p = era5(tmp_path / "f.nc", fu, fv, step=0.5, packed=layout.endswith("packed"),
                  west=-180.0 if "-180" in layout else 0.0)
         f = read_vector_netcdf(p, KEY, "wind", START_2005, 3600.0, "lonlat")
+        assert f.grid.periodic
+    elif layout == "curvilinear global":     # ERA5's nodes as 2-D arrays: periodic in i
+        e = xr.open_dataset(era5(tmp_path / "e.nc", fu, fv, step=0.5)).load()
+        LAT, LON = np.meshgrid(e.latitude.values, e.longitude.values, indexing="ij")
+        ds = xr.Dataset({n: (("nj", "ni"), e[n].values[0], {"units": "m/s"})
+                         for n in ("u10", "v10")})
+        ds["nav_lon"] = (("nj", "ni"), LON, {"units": "degrees_east"})
+        ds["nav_lat"] = (("nj", "ni"), LAT, {"units": "degrees_north"})
+        ds.to_netcdf(tmp_path / "f.nc")
+        f = read_vector_netcdf(tmp_path / "f.nc", KEY, "wind", None, 3600.0, "lonlat")
         assert f.grid.periodic
     else:
         p = curvilinear(tmp_path / "f.nc", fu, fv, c0, c1, layout.split()[1])
