@@ -6,7 +6,7 @@ delivers an Arctic area request) of N days, then in a fresh child process per N 
 with :func:`taichi_ice.forcing.gridded.read_vector_netcdf` for the Arctic's EPSG:3413 faces
 (the 25 km grid of cases/arctic.toml: 256 x 256 cells), prepares both components and steps
 through the run hour by hour asking for the wind at every half hour, as the model does.
-It prints the child's peak RSS (``ru_maxrss``) and wall time per N.  The reader holds the
+It prints the child's peak RSS (VmHWM) and wall time per N.  The reader holds the
 rows the faces use and two records; the records are checked once at the start in blocks
 of bounded size, so the peak should not grow with the file's length.
 
@@ -69,9 +69,21 @@ def arctic_faces(dx: float):
     return np.meshgrid(xf, yc, indexing="ij"), np.meshgrid(xc, yf, indexing="ij")
 
 
+def peak_rss_mib() -> float:
+    """This process's peak RSS: Linux's VmHWM (``ru_maxrss`` keeps the parent's peak
+    across fork and exec, so a child started by a big process would report that)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0     # kB on Linux
+
+
 def child(path: str, days: int, dx: float) -> dict:
     """Open, prepare and step through the file: peak RSS (MiB) and wall time (s)."""
-    import resource
     from datetime import datetime, timezone
     from taichi_ice.forcing.gridded import read_vector_netcdf
     t0 = time.perf_counter()
@@ -87,7 +99,7 @@ def child(path: str, days: int, dx: float) -> dict:
     for t in np.arange(900.0, duration, 1800.0):
         total += float(f.at(t, "u")[0, 0] + f.at(t, "v")[0, 0])
     t2 = time.perf_counter()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0     # kB on Linux
+    rss = peak_rss_mib()
     return {"days": days, "records": len(f.times), "window_nodes": f._window.size,
             "rss_mib": round(rss, 1), "open_s": round(t1 - t0, 2),
             "steps_s": round(t2 - t1, 2), "check": total}

@@ -439,7 +439,7 @@ class GriddedForcing:
         todo = [c for c in comps if c not in self._scan]
         if todo:
             nrec = len(self._t)
-            block = max(1, int(2 ** 21 // max(1, win.size)))       # ~16 MB of float64
+            block = max(1, int(2 ** 18 // max(1, win.size)))       # ~2 MB of float64
             limit = SPEED_LIMIT[self.kind]
             for c in todo:
                 nan_count = np.zeros(win.size, np.int64)

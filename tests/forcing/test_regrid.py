@@ -578,6 +578,8 @@ def test_points_prepared_before_the_window_grows_keep_their_values(tmp_path):
     assert f._window.size > small
     np.testing.assert_allclose(f.at(9000.0, "a"), fu(X1, Y1), atol=1e-9)
     np.testing.assert_allclose(f.at(9000.0, "b"), fv(X2, Y2), atol=1e-9)
+    f.prepare("none", X2, Y2, "u", water=np.zeros(X2.shape, bool))   # all land: zeros
+    np.testing.assert_array_equal(f.at(9000.0, "none"), np.zeros(X2.shape))
 
 
 def _refused(fn, path, match):
@@ -629,8 +631,8 @@ def test_bad_grids_are_refused_in_one_line(tmp_path):
 
 @pytest.mark.slow
 def test_a_month_of_hourly_era5_needs_the_memory_of_a_day():
-    """tools/forcing_rss.py: the peak RSS of reading 30 days of hourly ERA5 (0.5 deg here)
-    for the Arctic's faces is within 10 % of that of 1 day."""
+    """tools/forcing_rss.py: the peak RSS of reading 30 days of hourly 0.25 deg ERA5 for
+    the 25 km Arctic's faces is within 10 % of that of 1 day."""
     import importlib.util
     import tempfile
     from pathlib import Path
@@ -639,8 +641,6 @@ def test_a_month_of_hourly_era5_needs_the_memory_of_a_day():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     with tempfile.TemporaryDirectory() as tmp:
-        one, month = mod.measure([1, 30], 0.5, 50000.0, Path(tmp))
+        one, month = mod.measure([1, 30], 0.25, 25000.0, Path(tmp))
     assert month["records"] == 721 and one["records"] == 25
     assert month["rss_mib"] <= 1.1 * one["rss_mib"], (one, month)
-    f.prepare("none", X2, Y2, "u", water=np.zeros(X2.shape, bool))   # all land: zeros
-    np.testing.assert_array_equal(f.at(9000.0, "none"), np.zeros(X2.shape))
