@@ -261,11 +261,14 @@ def _locate(path, key, xa: _Axis, ya: _Axis, px, py, lonlat: bool):
 
 
 class _Prepared:
-    """One set of target points: window-local corner nodes, weights and the turning."""
-    __slots__ = ("component", "idx", "w", "turn", "comps", "active", "shape", "cache")
+    """One set of target points: their nodes (file rows, cols and window-local flat
+    indices, (4, n)), weights and turning."""
+    __slots__ = ("component", "rows", "cols", "idx", "w", "turn", "comps", "active", "shape",
+                 "cache")
 
-    def __init__(self, component, idx, w, turn, comps, active, shape):
-        self.component, self.idx, self.w, self.turn = component, idx, w, turn
+    def __init__(self, component, rows, cols, idx, w, turn, comps, active, shape):
+        self.component, self.rows, self.cols, self.idx = component, rows, cols, idx
+        self.w, self.turn = w, turn
         self.comps, self.active, self.shape = comps, active, shape
         self.cache: dict[int, np.ndarray] = {}
 
@@ -314,6 +317,14 @@ class _Window:
 
     def local(self, rows, cols):
         return (rows - self.r0) * self.width + self._colmap[cols]
+
+    def node_values(self, field) -> np.ndarray:
+        """A (ny, nx) field of the file's grid at the window's flat nodes (kept)."""
+        key = id(field)
+        if getattr(self, "_node_key", None) != key:
+            r, c = self.file_nodes()
+            self._node_key, self._node_vals = key, field[r, c]
+        return self._node_vals
 
     def file_nodes(self):
         """File (rows, cols) of the window's flat nodes."""
@@ -419,10 +430,15 @@ class GriddedForcing:
                 rows, cols = np.concatenate([rows.ravel(), r]), np.concatenate([cols.ravel(), c])
             win = _Window(self.grid.shape, rows, cols, margin, self.grid.periodic)
             self._window, self._scan, self._raw = win, {}, {}
+            for p in self._prepared.values():        # the points already prepared
+                p.idx = win.local(p.rows, p.cols)
+                p.cache.clear()
+            todo = sorted({c for p in self._prepared.values() for c in p.comps} | set(comps))
+            comps = tuple(todo)
         todo = [c for c in comps if c not in self._scan]
         if todo:
             nrec = len(self._t)
-            block = max(1, int(2 ** 23 // max(1, win.size)))       # ~64 MB of float64
+            block = max(1, int(2 ** 18 // max(1, win.size)))       # ~2 MB of float64
             limit = SPEED_LIMIT[self.kind]
             for c in todo:
                 nan_count = np.zeros(win.size, np.int64)
@@ -500,6 +516,11 @@ class GriddedForcing:
         ax, ay = px.ravel()[active], py.ravel()[active]
         points = np.flatnonzero(active)
         grid = self.grid
+        if not points.size:                      # nothing needs a value: zeros
+            none = np.zeros((4, 0), int)
+            self._prepared[name] = _Prepared(component, none, none, none, np.zeros((4, 0)),
+                                             None, (component,), active, shape)
+            return
         rows, cols, w = grid.locate(self.source, self.key, self.frame, ax, ay)
         s = grid.grid_angle(self.frame, ax, ay, rows, cols, w)
         turns = s is not None or grid.node_angle() is not None
@@ -544,7 +565,8 @@ class GriddedForcing:
         dry = np.flatnonzero(~some)
         if dry.size:
             self._fill(dry, idx, wl, rows, cols, land, win, ax, ay, points, comps)
-        self._prepared[name] = _Prepared(component, idx, wl, turn, comps, active, shape)
+        self._prepared[name] = _Prepared(component, rows, cols, idx, wl, turn, comps, active,
+                                         shape)
 
     def _fill(self, dry, idx, wl, rows, cols, land, win, ax, ay, points, comps):
         """Points with only land around them take the nearest source water node."""
@@ -575,6 +597,8 @@ class GriddedForcing:
                         f"{howfar} away; allowed: forcing.fill_distance = "
                         f"{self.fill_distance:g} model cells")
         idx[:, dry] = wet_nodes[near][None, :]
+        rows[:, dry] = r[wet_nodes[near]][None, :]
+        cols[:, dry] = c[wet_nodes[near]][None, :]
         wl[:, dry] = 0.0
         wl[0, dry] = 1.0
 
@@ -594,8 +618,7 @@ class GriddedForcing:
                     data = self._comp[c].read(k, k + 1, self._window)[0].ravel()
                     raw[c] = np.where(np.isnan(data), 0.0, data)
             if node is not None:                 # the grid's own x/y -> east/north
-                r, c = self._window.file_nodes()
-                a = node[r, c]
+                a = self._window.node_values(node)
                 u, v = raw["u"], raw["v"]
                 raw["u"], raw["v"] = u * np.cos(a) - v * np.sin(a), u * np.sin(a) + v * np.cos(a)
             self._raw[k] = raw
@@ -604,6 +627,8 @@ class GriddedForcing:
         return raw
 
     def _record(self, p: _Prepared, k: int) -> np.ndarray:
+        if not p.idx.size:
+            return np.zeros(p.active.size)
         vals = p.cache.get(k)
         if vals is None:
             raw = self._records(k)
@@ -710,7 +735,7 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     start = _aware(start)
     frame = ModelFrame(coords, crs)
     (uspec, vspec) = _VECTOR_VARS[kind]
-    ds = _open(path, key)
+    ds = _open_streaming(path, key)
     try:
         what = "wind" if kind == "wind" else "sea water velocity"
         names = {"u": _find_var(ds, path, key, uspec, f"eastward {what}"),
@@ -744,6 +769,25 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     return GriddedForcing(source=path, key=key, kind=kind, names=names, times=times,
                           grid=grid, components=comps, frame=frame, start=start,
                           fill_distance=fill_distance, cell=cell, handle=ds)
+
+
+CHUNK_CACHE = 8 * 2 ** 20     # bytes of HDF5 chunk cache per variable of a forcing file
+
+
+def _open_streaming(path, key):
+    """:func:`_open` with a small HDF5 chunk cache: the run reads each record once, in
+    order, so netCDF-C's default (64 MB a variable) only grows the memory with the
+    file's length until it is full."""
+    try:
+        import netCDF4
+    except ImportError:        # another engine reads it: nothing to set
+        return _open(path, key)
+    old = netCDF4.get_chunk_cache()
+    netCDF4.set_chunk_cache(CHUNK_CACHE, old[1], old[2])
+    try:
+        return _open(path, key)
+    finally:
+        netCDF4.set_chunk_cache(*old)
 
 
 class _DimLabel:
