@@ -243,7 +243,7 @@ def read_ice_netcdf(path, key: str, coords: str, px, py, meaning: str = "auto",
         outside its grid or with no finite value around it; a negative thickness, a cell
         mean with no concentration, h_i beyond 100 m or a concentration outside [0, 1].
     """
-    from .gridded import _axes, _interp_finite, _layout, _load, _locate, _open
+    from .ncgrid import _axes, _interp_finite, _layout, _load, _locate, _open
     if coords not in ("xy", "lonlat"):
         raise ValueError(f"coords must be 'xy' or 'lonlat', not {coords!r}")
     if meaning not in ("auto",) + MEANINGS:

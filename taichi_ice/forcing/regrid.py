@@ -163,33 +163,33 @@ class RegularGrid(SourceGrid):
     """1-D axes: the model's plane (``crs`` None, ``geographic`` False), longitude and
     latitude (``crs`` EPSG:4326) or a projected CRS from the file's grid_mapping."""
 
-    def __init__(self, xa: Axis, ya: Axis, kind: str, crs=None, frame="grid"):
-        self.x, self.y, self.kind, self.crs, self.frame = xa, ya, kind, crs, frame
+    def __init__(self, xa: Axis, ya: Axis, space: str, crs=None, frame="grid"):
+        self.x, self.y, self.space, self.crs, self.frame = xa, ya, space, crs, frame
         self.dims = (ya.dim, xa.dim)
         self.shape = (ya.n, xa.n)
-        self.geographic = kind != "plane"
-        if kind == "lonlat":
+        self.geographic = space != "plane"
+        if space == "lonlat":
             xs = xa.sorted
             step = (xs[-1] - xs[0]) / (xs.size - 1)
             self.periodic = bool(abs(xs[-1] - xs[0] + step - 360.0) < 1e-6 * 360.0)
 
     def _points(self, frame: ModelFrame, a, b):
-        if self.kind == "plane":
+        if self.space == "plane":
             return np.asarray(a, float), np.asarray(b, float)
         lon, lat = frame.lonlat(a, b)
-        if self.kind == "lonlat":
+        if self.space == "lonlat":
             return lon, lat
         return _transformer(LONLAT, self.crs).transform(lon, lat)
 
     def locate(self, path, key, frame, a, b):
-        from .gridded import GRID_TOL
+        from .ncgrid import GRID_TOL
         px, py = self._points(frame, a, b)
         fx, fy = np.array(px, float).ravel(), np.array(py, float).ravel()
         x, y = self.x.sorted, self.y.sorted
         tolx = GRID_TOL * max(x[-1] - x[0], abs(x[0]), abs(x[-1]))
         toly = GRID_TOL * max(y[-1] - y[0], abs(y[0]), abs(y[-1]))
         nx = x.size
-        if self.kind == "lonlat":
+        if self.space == "lonlat":
             if self.periodic:      # into [x0, x0 + 360): the seam is a cell like others
                 fx = x[0] + np.mod(fx - x[0], 360.0)
                 fx = np.where(fx >= x[0] + 360.0, x[0], fx)
@@ -226,21 +226,21 @@ class RegularGrid(SourceGrid):
         return self.y.file_index(rows), self.x.file_index(cols), w
 
     def grid_angle(self, frame, a, b, rows, cols, w):
-        if self.kind == "lonlat" or self.frame == "east":
+        if self.space == "lonlat" or self.frame == "east":
             return np.zeros(np.size(a))
-        if self.kind == "plane":
+        if self.space == "plane":
             return None                       # the model's own frame: nothing to turn
         X, Y = self._points(frame, a, b)
         return plane_angle(self.crs, np.ravel(X), np.ravel(Y))
 
     def lonlat_nodes(self, rows, cols):
         X, Y = self.x.file_values[cols], self.y.file_values[rows]
-        if self.kind == "lonlat":
+        if self.space == "lonlat":
             return X, Y
         return _transformer(self.crs, LONLAT).transform(X, Y)
 
     def positions(self, rows, cols):
-        if self.kind == "plane":
+        if self.space == "plane":
             return np.stack([self.x.file_values[cols], self.y.file_values[rows]], axis=-1)
         return EARTH_RADIUS * unit_vectors(*self.lonlat_nodes(rows, cols))
 
