@@ -133,7 +133,8 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
 
     Parameters
     ----------
-    case : path of a TOML case file, or a dict of the same shape.
+    case : path of a TOML case file, the name of a shipped case (``"ridging"``, see
+        :mod:`taichi_ice.cases_data`), or a dict of the same shape.
     overrides : ``["section.key=value", ...]`` (values parsed as TOML) or a dict
         ``{"section.key": value}``; ``structure.NAME.KEY`` sets key KEY of the
         ``[[structure]]`` named NAME.
@@ -149,7 +150,8 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
         src, raw, stem = "case", copy.deepcopy(case), "case"
         base = Path.cwd()
     else:
-        path = Path(case)
+        from .cases_data import resolve
+        path = resolve(case)                # a shipped case's name: its file
         src, stem = str(path), path.stem
         base = path.resolve().parent
         raw = read_toml(path, "case file")

@@ -50,7 +50,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="print the taichi_ice, Taichi and Python versions and exit")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="run a case file")
-    run.add_argument("case", nargs="?", help="case file (TOML); not with --resume")
+    run.add_argument("case", nargs="?", help="case file (TOML) or the name of a shipped case "
+                                             "(taichi-ice cases); not with --resume")
     run.add_argument("--out", help="run directory (default: runs/<case name>/)")
     run.add_argument("--resume", metavar="RUN_DIR",
                      help="continue the run in RUN_DIR from its newest checkpoint, appending "
@@ -97,6 +98,13 @@ def _parser() -> argparse.ArgumentParser:
     ren.add_argument("run_dir", help="run directory holding fields.nc")
     ren.add_argument("--arch", default="cpu", choices=ARCHS,
                      help="Taichi backend of the particle splats")
+    cas = sub.add_parser("cases", help="list the shipped cases (run one by name: "
+                                        "taichi-ice run ridging)")
+    cas_sub = cas.add_subparsers(dest="action", parser_class=_Parser)
+    cp = cas_sub.add_parser("copy", help="copy a shipped case and its input files into a "
+                                         "folder, to edit (nothing is overwritten)")
+    cp.add_argument("name", help="a shipped case (taichi-ice cases lists them)")
+    cp.add_argument("dir", help="folder to copy it into (made if missing)")
     keys = sub.add_parser("keys", help="print every case key: unit, default, allowed values")
     keys.add_argument("--markdown", action="store_true",
                       help="as Markdown tables (the text of docs/case-keys.md)")
@@ -295,6 +303,23 @@ def _cmd_keys(args) -> int:
     return 0
 
 
+def _cmd_cases(args) -> int:
+    from .. import cases_data
+    if args.action == "copy":
+        try:
+            written = cases_data.copy(args.name, args.dir)
+        except ConfigError as exc:
+            return _fail(str(exc))
+        for p in written:
+            print(p)
+        return 0
+    names = cases_data.names()
+    width = max(map(len, names))
+    for name in names:
+        print(f"{name:<{width}}  {cases_data.description(name)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run a command.  Python warnings (a NumPy overflow on an absurd input, say) are held
     back: after a failure the one-line error is all that is printed, after a success each
@@ -305,7 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         warnings.simplefilter("default")
         try:
             code = {"run": _cmd_run, "render": _cmd_render,
-                    "ensemble": _cmd_ensemble, "keys": _cmd_keys}[args.command](args)
+                    "ensemble": _cmd_ensemble, "keys": _cmd_keys,
+                    "cases": _cmd_cases}[args.command](args)
         except KeyboardInterrupt:
             code = _fail("interrupted", 130)
     if code == 0:
