@@ -128,7 +128,7 @@ def read_toml(path: Path, what: str) -> dict:
 
 
 def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None,
-              check_files: bool = True) -> dict:
+              check_files: bool = True, exact_times: bool = True) -> dict:
     """Read and check a case.
 
     Parameters
@@ -140,6 +140,10 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
         ``[[structure]]`` named NAME.
     check_files : resolve the file keys and check that the files exist (False when
         re-reading the configuration stored in an output file, e.g. to redraw it).
+    exact_times : refuse output intervals that are not whole numbers of time steps
+        (:data:`SCHEDULE_KEYS`); False (and with ``check_files`` False) for the stored
+        configuration of a run an earlier version wrote, whose records fell at the first
+        step past each time.
 
     Returns
     -------
@@ -207,8 +211,35 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
                                   f"(looked for {path}); allowed: a path relative to the case file")
             cfg[section][name] = str(path)
     _check_consistency(src, cfg)
+    if exact_times and check_files:
+        check_schedules(src, cfg)
     cfg["structure"] = _check_structures(src, cfg, structures)
     return cfg
+
+
+SCHEDULE_KEYS = ("interval", "checkpoint_interval", "series_interval", "loads_interval",
+                 "particle_interval")
+"""The ``[output]`` intervals in model time: the fields, restart files, point series, loads
+and particle tracks (0, where allowed: every step, or none)."""
+
+
+def check_schedules(src: str, cfg: dict) -> None:
+    """Each output interval a whole number of time steps, so that records fall at exactly
+    the times asked for (the clock moves by ``time.dt``; a writer writes at the first step
+    at or past its time): one line naming the keys otherwise, with the nearest allowed
+    values.  (Refused rather than a shortened step before each output time: the particle
+    method's steps stay all alike.)"""
+    dt = cfg["time"]["dt"]
+    for name in SCHEDULE_KEYS:
+        every = cfg["output"][name]
+        if every > 0 and not divides(every, dt):
+            n = every / dt
+            near = sorted({max(1, math.floor(n)) * dt, max(1, math.ceil(n)) * dt})
+            raise ConfigError(
+                f"{src}: key 'output.{name}' = {every:g} s is not a whole number of time "
+                f"steps (time.dt = {dt:g} s; records would fall at the first step past each "
+                f"time, {math.ceil(n - 1e-9) * dt:g} s for the first); allowed: a multiple of "
+                "time.dt, e.g. " + " or ".join(f"{v:g}" for v in near))
 
 
 def _override_structures(tables, items: list):
@@ -296,7 +327,8 @@ def _check_consistency(src: str, cfg: dict) -> None:
                               f"domain.{length} = {d[length]:g}; allowed: a whole fraction of it")
     nx, ny = round(d["length_x"] / g["dx"]), round(d["length_y"] / g["dy"])
     if nx < 4 or ny < 4:
-        raise ConfigError(f"{src}: the grid has {nx} x {ny} cells; allowed: at least 4 x 4 "
+        raise ConfigError(f"{src}: the grid has nx x ny = {nx} x {ny} cells; allowed: at "
+                          "least 4 x 4 "
                           "(grid.dx, grid.dy against domain.length_x, domain.length_y)")
     if nx * ny > 50_000_000:
         raise ConfigError(f"{src}: the grid has {nx * ny} cells; allowed: at most 5e7")

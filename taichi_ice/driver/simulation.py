@@ -173,7 +173,7 @@ class Simulation:
                 f"--resume {run_dir}: {path.name}: its stored configuration is not valid "
                 f"TOML ({exc}); allowed: a restart file whose case text reads back (start "
                 "the run again)") from None
-        cfg = load_case(stored, overrides)
+        cfg = load_case(stored, overrides, exact_times=False)   # (as an earlier version ran it)
         t = head["scalars"]["model"]["time"]
         if cfg["time"]["duration"] < t * (1.0 - 1e-12):
             if ("time", "duration") not in {(a, b) for a, b, _ in items}:
@@ -250,7 +250,7 @@ class Simulation:
         t0 = _time.perf_counter()
         bar = None
         if self.progress:
-            from tqdm import tqdm
+            from tqdm.auto import tqdm      # a widget in a notebook, text in a terminal
             bar = tqdm(total=self.n_steps, initial=min(m.steps, self.n_steps), unit="step",
                        leave=False, dynamic_ncols=True, desc=self.cfg["case"]["name"])
         before, after = self._callbacks(schedule, fields, tracks, t0)
@@ -293,7 +293,9 @@ class Simulation:
             "case": self.cfg["case"]["name"],
             "steps": m.steps,
             "particles": n,
-            "grid": [m.grid.ny, m.grid.nx],
+            "grid": [m.grid.ny, m.grid.nx],         # in the files' order of dimensions:
+            "grid_dims": ["y", "x"],                # ny, nx (cells)
+            "cell_size": [m.grid.dy, m.grid.dx],   # dy, dx (m)
             "simulated_seconds": m.time,
             "wall_seconds": wall,
             "output_wait_seconds": self.writer.waited,
@@ -489,9 +491,14 @@ class Simulation:
                  f"numpy {np.__version__}, python {platform.python_version()}",
                  f"backend: {state.get('arch')} {state.get('fp')}"
                  + (f", {state['threads']} threads" if state.get("threads") else ""),
-                 f"grid {m.grid.nx} x {m.grid.ny}, particles "
-                 f"{m.particles.n if m.particles is not None else 0}, {self.n_steps} steps of "
-                 f"{m.dt:g} s", "", "# configuration", to_toml(self.cfg).rstrip(), ""]
+                 f"grid nx x ny = {m.grid.nx} x {m.grid.ny} cells of dx x dy = {m.grid.dx:g} "
+                 f"x {m.grid.dy:g} m" + (" (not square: the particles start on a lattice as "
+                                        "anisotropic, their smoothing length follows the "
+                                        "mean spacing, sqrt(dx dy) / per_cell)"
+                                        if m.grid.dx != m.grid.dy else "")
+                 + f", particles {m.particles.n if m.particles is not None else 0}, "
+                 f"{self.n_steps} steps of {m.dt:g} s", "", "# configuration",
+                 to_toml(self.cfg).rstrip(), ""]
         (self.out / "run.log").write_text("\n".join(lines) + "\n", encoding="utf-8")
 
     def _check_finite(self, snap: dict) -> None:

@@ -145,7 +145,7 @@ def test_unconverged_solves_are_reported_or_stop_the_run(tmp_path):
     carries the iterations and residuals per record; with solver.stop_unconverged the run
     stops at the first with one line and exit code 3."""
     case = ROOT / "cases" / "ridging.toml"
-    sets = ["time.duration=360", "output.interval=120", "output.pictures=false",
+    sets = ["time.duration=360", "output.interval=126", "output.pictures=false",
             "domain.length_x=8000", "domain.length_y=8000", 'physics.strength="hibler"',
             "solver.method=\"picard\"", "solver.iterations=1", "solver.tolerance=1e-6",
             "solver.residual_floor=0",

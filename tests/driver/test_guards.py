@@ -60,7 +60,8 @@ def test_particle_moving_too_far_stops_the_run(cpu_arch, tmp_path):
     particle, location and the key to change -- at step 1 with the default
     solver.check_interval of 10 too (the first check_interval steps are all checked: by
     step 10 the ice may have stopped and the guard would see nothing)."""
-    args = [a for s in SMALL + ["time.dt=600", "wind.speed=30"] for a in ("--set", s)]
+    args = [a for s in SMALL + ["time.dt=600", "output.interval=600", "wind.speed=30"]
+            for a in ("--set", s)]
     r = _run("--out", str(tmp_path / "run"), *args)
     assert r.returncode == 3, r.stderr
     line = r.stderr.strip()

@@ -25,9 +25,13 @@ SETTINGS = ["domain.length_x=4000", "domain.length_y=2000", "output.interval=300
             "output.series=P@2000,1000", "output.pictures=false"]
 
 
-def cli(*args, cwd):
+def cli_env():
     import os
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+
+def cli(*args, cwd):
+    env = cli_env()
     return subprocess.run([sys.executable, "-m", "taichi_ice", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=600)
 
@@ -99,9 +103,18 @@ def test_an_earlier_run_resumes_as_one_run_of_this_version(tmp_path):
             cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     straight = tmp_path / "straight"
-    sets = [a for s in SETTINGS + ["time.duration=1800"] for a in ("--set", s)]
-    r = cli("run", str(ROOT / "cases" / "ridging.toml"), "--out", str(straight), "--quiet",
-            "--deterministic", *sets, cwd=tmp_path)
+    # its records every 300 s with steps of 9 s fell at the first step past each time,
+    # which a new run refuses (config.check_schedules); load_case(exact_times=False) reads
+    # such a case as that version did
+    code = ("import sys; from taichi_ice import backend; from taichi_ice.config import "
+            "load_case; from taichi_ice.driver.simulation import Simulation; "
+            "backend.init('cpu'); Simulation(load_case(sys.argv[1], sys.argv[3:], "
+            "exact_times=False), sys.argv[2]).run()")
+    r = subprocess.run([sys.executable, "-c", code, str(ROOT / "cases" / "ridging.toml"),
+                        str(straight), *SETTINGS, "time.duration=1800",
+                        "solver.deterministic=true"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=600,
+                       env=cli_env())
     assert r.returncode == 0, r.stderr
     old = values(OLD / "fields.nc")
     for name in ("fields.nc", "tracks.nc", "particles.nc", "series_P.nc"):
