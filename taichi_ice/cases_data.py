@@ -9,7 +9,14 @@ the files themselves.
 from __future__ import annotations
 
 import shutil
+import sys
 from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:                                   # (the same reader as taichi_ice.config's)
+    import tomli as tomllib
 
 from .errors import ConfigError
 from .schema import FILE_KEYS
@@ -28,9 +35,11 @@ def path(name: str) -> Path | None:
     return p if name in names() else None
 
 
-def _tables(name: str) -> dict:
-    from .config import read_toml
-    return read_toml(CASES_DIR / f"{name}.toml", "case file")
+def _tables(name: str) -> dict[str, Any]:
+    """A shipped case's tables (load_case checks them when the case is run; this module
+    stays below taichi_ice.config, which resolves names through it)."""
+    tables: dict[str, Any] = tomllib.loads((CASES_DIR / f"{name}.toml").read_text("utf-8"))
+    return tables
 
 
 def description(name: str) -> str:

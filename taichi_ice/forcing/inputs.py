@@ -35,7 +35,7 @@ def materialised(inputs: dict | None, out):
     holder = None
     lock = contextlib.nullcontext()
     if out is not None:
-        from .. import __version__
+        from .._version import __version__
         from ..driver.simulation import RUN_MARKER, DirectoryLock, check_run_dir
         check_run_dir(out)                    # nothing written into a directory refused
         lock = DirectoryLock(out)

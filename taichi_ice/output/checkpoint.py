@@ -95,7 +95,8 @@ def _samples(series):
 def _capture(model, schedule: dict, series, attrs, loads=None) -> dict:
     """A copy of everything a checkpoint holds: global attributes, the fields by group,
     the series' samples."""
-    from .. import __version__, backend
+    from .. import backend
+    from .._version import __version__
     from ..config import to_toml
     state = backend.current()
     kept = {k: v for k, v in (attrs or {}).items() if k != "Conventions"}   # not CF data

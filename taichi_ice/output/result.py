@@ -10,8 +10,10 @@ without one (``out=None``) they are the same variables, in memory, decoded by
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import xarray as xr
 
@@ -38,15 +40,15 @@ class RunResult:
     fields: xr.Dataset
     particles: xr.Dataset | None = None
     tracks: xr.Dataset | None = None
-    series: dict = field(default_factory=dict)
-    loads: dict = field(default_factory=dict)
-    summary: dict = field(default_factory=dict)
+    series: dict[str, xr.Dataset] = field(default_factory=dict)
+    loads: dict[str, xr.Dataset] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
     run_dir: Path | None = None
 
     def to_datatree(self) -> xr.DataTree:
         """The same as one :class:`xarray.DataTree`: ``/fields``, ``/particles``,
         ``/tracks``, ``/series/<name>`` and ``/loads/<name>``."""
-        tree = {"/fields": self.fields}
+        tree: dict[str, xr.Dataset] = {"/fields": self.fields}
         if self.particles is not None:
             tree["/particles"] = self.particles
         if self.tracks is not None:
@@ -55,7 +57,8 @@ class RunResult:
             tree[f"/series/{name}"] = ds
         for name, ds in self.loads.items():
             tree[f"/loads/{name}"] = ds
-        return xr.DataTree.from_dict(tree)
+        out: xr.DataTree = xr.DataTree.from_dict(tree)
+        return out
 
     def close(self) -> None:
         """Close the files behind the datasets (a run directory's)."""
@@ -64,10 +67,10 @@ class RunResult:
             if ds is not None:
                 ds.close()
 
-    def __enter__(self):
+    def __enter__(self) -> RunResult:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -77,7 +80,7 @@ def decoded(ds: xr.Dataset) -> xr.Dataset:
     return xr.decode_cf(ds)
 
 
-def _open_series(paths: list[Path], dim: str, **kw) -> xr.Dataset:
+def _open_series(paths: list[Path], dim: str, **kw: Any) -> xr.Dataset:
     if len(paths) == 1:
         return xr.open_dataset(paths[0], **kw)
     return xr.open_mfdataset(paths, combine="nested", concat_dim=dim, data_vars="minimal",
@@ -91,7 +94,7 @@ def stream_paths(run_dir: Path, stem: str) -> list[Path]:
     return [p for p, _ in series_sources(run_dir, stem, dim)]
 
 
-def open_fields(run_dir: Path, **kw) -> xr.Dataset:
+def open_fields(run_dir: Path, **kw: Any) -> xr.Dataset:
     """The fields of a run directory -- ``fields.nc`` and the record files after it --
     as one dataset (``kw``: for ``xr.open_dataset``, e.g. ``decode_times=False``)."""
     paths = stream_paths(run_dir, "fields")
@@ -101,11 +104,11 @@ def open_fields(run_dir: Path, **kw) -> xr.Dataset:
     return _open_series(paths, "time", **kw)
 
 
-def open_run(run_dir, decode_times: bool = True) -> RunResult:
+def open_run(run_dir: str | os.PathLike[str], decode_times: bool = True) -> RunResult:
     """The output of a run directory as a :class:`RunResult`, opened lazily: while the
     run goes, or after it was killed, the records written so far."""
     run_dir = Path(run_dir)
-    kw = {"decode_times": decode_times}
+    kw: dict[str, Any] = {"decode_times": decode_times}
     tracks = stream_paths(run_dir, "tracks")
     particles = run_dir / "particles.nc"
     summary = run_dir / "summary.json"

@@ -48,7 +48,8 @@ def global_attrs(cfg: dict, extra: dict | None = None) -> dict:
     import taichi as ti
     import xarray as xr
 
-    from .. import __version__, backend
+    from .. import backend
+    from .._version import __version__
     from ..config import to_toml
     state = backend.current()
     arch, fp = state.get("arch", ""), state.get("fp", "")

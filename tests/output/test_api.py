@@ -7,12 +7,18 @@ import taichi_ice
 import taichi_ice.config
 
 
-def test_run_api_in_memory(cpu_arch):
+def test_run_api_in_memory(cpu_arch, capsys):
+    """...with a progress bar (tqdm.auto: text here, a widget in a notebook) of its 20
+    steps (it leaves no line behind when done)."""
     case = {"domain": {"length_x": 4000.0, "length_y": 2000.0},
             "grid": {"dx": 400.0, "dy": 400.0},
             "time": {"dt": 9.0, "duration": 180.0}, "output": {"interval": 90.0},
             "wind": {"speed": 10.0, "direction": 270.0}}
-    ds = taichi_ice.run(case, overrides={"ice.thickness": 0.3}, arch="cpu").fields
+    capsys.readouterr()
+    ds = taichi_ice.run(case, overrides={"ice.thickness": 0.3}, arch="cpu",
+                        progress=True).fields
+    bar = capsys.readouterr().err
+    assert "0/20 [" in bar and "1/20 [" in bar and "step/s" in bar
     assert list(ds["time"].values) == [0.0, 90.0, 180.0]
     assert ds["thickness"].shape == (3, 5, 10)
     assert ds["thickness"].attrs["units"] == "m"
@@ -20,6 +26,33 @@ def test_run_api_in_memory(cpu_arch):
     vol = ds["thickness"].sum(("x", "y")).values * 400.0 * 400.0
     np.testing.assert_allclose(vol, 0.3 * 4000.0 * 2000.0, rtol=1e-12)
     assert "configuration" in ds.attrs and "thickness = 0.3" in ds.attrs["configuration"]
+
+
+def test_run_threads_refuses_a_backend_already_running_another_count(cpu_arch):
+    """threads= initialises the backend when this process has none; the fixture's backend
+    runs with all the cores, so another count is one line, before anything is built."""
+    from taichi_ice.backend import BackendError, current
+    have = current()["threads"]
+    with pytest.raises(BackendError) as exc:
+        taichi_ice.run("ridging", threads=(have or 0) + 3)
+    assert "\n" not in str(exc.value) and "already runs with" in str(exc.value)
+    with pytest.raises(BackendError, match="allowed: an integer >= 1"):
+        taichi_ice.run("ridging", threads=0)
+
+
+def test_run_threads_initialises_a_fresh_process(tmp_path):
+    import subprocess
+    import sys
+    # (the simulation itself stood in for: what is tested is the backend it finds)
+    code = ("import taichi_ice, taichi_ice.driver.simulation as s; "
+            "from taichi_ice import backend; "
+            "s.Simulation = lambda cfg, out, progress: type('S', (), {'run': lambda self: "
+            "backend.current()})(); "
+            "print(taichi_ice.run('ridging', threads=1)['threads'])")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-1] == "1"
 
 
 def test_import_does_not_initialise_taichi():
