@@ -43,13 +43,49 @@ def version_line() -> str:
     return f"taichi_ice {__version__}, Taichi {taichi}, Python {platform.python_version()}"
 
 
+EXIT_CODES = """exit codes:
+  0    done
+  2    a bad input: case file, key, value, option, missing data file, unavailable
+       backend (one line on stderr, nothing written)
+  3    a fault during the run: non-finite state, a particle too fast, a failed solve with
+       solver.stop_unconverged, a disk full (one line; the files written stay whole, the
+       last checkpoint is named)
+  130  interrupted (Ctrl-C); 143: terminated (SIGTERM)"""
+
+MAIN_EPILOG = f"""examples:
+  taichi-ice cases                              the shipped cases, one line each
+  taichi-ice run ridging                        run one by name (writes runs/ridging/)
+  taichi-ice run cases/ridging.toml --set wind.speed=20 --out runs/w20
+  taichi-ice run --resume runs/w20 --set time.duration=144000
+  taichi-ice cases copy bohai mycase            a case and its input files, to edit
+  taichi-ice keys solver                        what the [solver] keys mean
+
+{EXIT_CODES}
+
+documentation: the docs/ folder of the source (README.md, docs/cli.md, docs/cases.md,
+docs/case-keys.md); `taichi-ice keys` prints the case-key reference."""
+
+RUN_EPILOG = f"""examples:
+  taichi-ice run ridging                          a shipped case, by name
+  taichi-ice run mycase.toml --out runs/a --set time.duration=3600 --set output.interval=600
+  taichi-ice run cases/bohai.toml --arch vulkan --fp f32
+  taichi-ice run --resume runs/a --set time.duration=7200   continue, extend
+
+Output intervals must be whole numbers of time.dt.  --set takes any key of
+`taichi-ice keys`, its value as TOML (strings quoted: --set 'solver.method="jfnk"').
+
+{EXIT_CODES}"""
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="taichi-ice",
-                 description="Sea-ice dynamics with the modified particle-in-cell method.")
+                 description="Sea-ice dynamics with the modified particle-in-cell method.",
+                 epilog=MAIN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--version", action="version", version=version_line(),
                     help="print the taichi_ice, Taichi and Python versions and exit")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    run = sub.add_parser("run", help="run a case file")
+    run = sub.add_parser("run", help="run a case file", epilog=RUN_EPILOG,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("case", nargs="?", help="case file (TOML) or the name of a shipped case "
                                              "(taichi-ice cases); not with --resume")
     run.add_argument("--out", help="run directory (default: runs/<case name>/)")
@@ -106,6 +142,8 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("name", help="a shipped case (taichi-ice cases lists them)")
     cp.add_argument("dir", help="folder to copy it into (made if missing)")
     keys = sub.add_parser("keys", help="print every case key: unit, default, allowed values")
+    keys.add_argument("only", nargs="?", metavar="SECTION|KEY",
+                      help="only this section (e.g. solver) or key (e.g. solver.method)")
     keys.add_argument("--markdown", action="store_true",
                       help="as Markdown tables (the text of docs/case-keys.md)")
     return ap
@@ -299,7 +337,16 @@ def _warning_lines(caught) -> list[str]:
 def _cmd_keys(args) -> int:
     from ..config import SCHEMA
     from .keys import markdown, text
-    print(markdown(SCHEMA) if args.markdown else text(SCHEMA), end="")
+    if args.markdown:
+        if args.only is not None:
+            return _fail("keys --markdown prints the whole reference; allowed: no "
+                         "SECTION|KEY with it")
+        print(markdown(SCHEMA), end="")
+        return 0
+    try:
+        print(text(SCHEMA, only=args.only), end="")
+    except ValueError as exc:
+        return _fail(str(exc))
     return 0
 
 

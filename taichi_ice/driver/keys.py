@@ -59,10 +59,20 @@ def markdown(schema) -> str:
     return "\n".join(out) + "\n"
 
 
-def text(schema, width: int = 88) -> str:
-    """The reference for a terminal: a key a line, its meaning indented below."""
+def text(schema, width: int = 88, only: str | None = None) -> str:
+    """The reference for a terminal: a key a line, its meaning indented below; ``only``: a
+    section (``solver``) or one key (``solver.method``; ``structure`` for the
+    ``[[structure]]`` keys), else :class:`ValueError` with the one line to print."""
+    rows = list(_rows(schema))
+    if only is not None:
+        chosen = [(f, k) for f, k in rows if f == only or f.split(".", 1)[0] == only]
+        if not chosen:
+            sections = ", ".join([*schema, "structure"])
+            raise ValueError(f"keys {only}: no such section or key; allowed: a section "
+                             f"({sections}) or one of its keys, e.g. solver.method")
+        rows = chosen
     out = []
-    for full, key in _rows(schema):
+    for full, key in rows:
         unit = f" [{key.unit}]" if key.unit else ""
         out.append(f"{full}{unit} = {_default(key)}   ({key.allowed()})")
         if key.doc:
