@@ -108,7 +108,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "output": {
         "interval": _pos("s", 3600.0, "simulated time between field outputs (plus the first "
-                                       "and the last state)"),
+                                       "and the last state); a whole number of time.dt, as "
+                                       "are the other intervals"),
         "pictures": Key(bool, True, doc="render PNGs at the end of the run"),
         "series": Key(str, "", doc="points with a time series file: NAME@X,Y separated by ';' "
                                    "(lon,lat in degrees on a lonlat grid, else metres), e.g. "
