@@ -15,10 +15,13 @@ def test_run_api_in_memory(cpu_arch, capsys):
             "time": {"dt": 9.0, "duration": 180.0}, "output": {"interval": 90.0},
             "wind": {"speed": 10.0, "direction": 270.0}}
     capsys.readouterr()
-    ds = taichi_ice.run(case, overrides={"ice.thickness": 0.3}, arch="cpu",
-                        progress=True).fields
+    res = taichi_ice.run(case, overrides={"ice.thickness": 0.3}, arch="cpu", progress=True)
+    ds = res.fields
     bar = capsys.readouterr().err
     assert "0/20 [" in bar and "1/20 [" in bar and "step/s" in bar
+    # summary.json's grid in the files' order of dimensions, and says so
+    assert res.summary["grid_dims"] == ["y", "x"] and res.summary["grid"] == [5, 10]
+    assert res.summary["cell_size"] == [400.0, 400.0]
     assert list(ds["time"].values) == [0.0, 90.0, 180.0]
     assert ds["thickness"].shape == (3, 5, 10)
     assert ds["thickness"].attrs["units"] == "m"
