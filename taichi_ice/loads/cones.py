@@ -51,13 +51,14 @@ over numpy arrays.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def _arr(x):
+def _arr(x: ArrayLike) -> np.ndarray:
     return np.asarray(x, dtype=float)
 
 
-def ellipk(m, tol: float = 1e-15):
+def ellipk(m: ArrayLike, tol: float = 1e-15) -> np.ndarray:
     """Complete elliptic integral of the first kind K(m) = int_0^(pi/2) (1 - m sin^2 t)^(-1/2)
     dt, parameter m < 1, by the arithmetic-geometric mean: K = pi / (2 AGM(1, sqrt(1-m)))."""
     m = _arr(m)
@@ -69,7 +70,7 @@ def ellipk(m, tol: float = 1e-15):
     return np.pi / (2.0 * a)
 
 
-def ellipe(m, tol: float = 1e-15):
+def ellipe(m: ArrayLike, tol: float = 1e-15) -> np.ndarray:
     """Complete elliptic integral of the second kind E(m) = int_0^(pi/2) (1 - m sin^2 t)^(1/2)
     dt, parameter m <= 1, by the AGM with Legendre's sum:
     E = K (1 - sum_n 2^(n-1) c_n^2), c_0^2 = m, c_(n+1) = (a_n - b_n) / 2."""
@@ -87,16 +88,20 @@ def ellipe(m, tol: float = 1e-15):
         return np.where(m == 1.0, 1.0, np.pi / (2.0 * a) * (1.0 - total))
 
 
-def _angle(name: str, deg, lo: float = 0.0, hi: float = 90.0):
+def _angle(name: str, deg: ArrayLike, lo: float = 0.0, hi: float = 90.0) -> np.ndarray:
     a = _arr(deg)
     if np.any(a <= lo) or np.any(a >= hi):
         raise ValueError(f"{name} must lie in ({lo:g}, {hi:g}) degrees")
     return np.radians(a)
 
 
-def cone_croasdale(*, h, diameter, angle, friction, flexural_strength, rideup, porosity,
-                   rubble_angle, rubble_friction_angle, ice_friction, youngs_modulus,
-                   poisson, rho_water, rho_ice, cohesion=0.0, gravity=9.81) -> dict:
+def cone_croasdale(*, h: ArrayLike, diameter: ArrayLike, angle: ArrayLike,
+                   friction: ArrayLike, flexural_strength: ArrayLike, rideup: ArrayLike,
+                   porosity: ArrayLike, rubble_angle: ArrayLike,
+                   rubble_friction_angle: ArrayLike, ice_friction: ArrayLike,
+                   youngs_modulus: ArrayLike, poisson: ArrayLike, rho_water: ArrayLike,
+                   rho_ice: ArrayLike, cohesion: ArrayLike = 0.0,
+                   gravity: ArrayLike = 9.81) -> dict[str, np.ndarray]:
     """Level-ice load on an upward-breaking cone, Croasdale & Cammaert (1994), ISO
     19906:2010 A.8.2.4.4.2 (module docstring for the equations).
 
@@ -147,15 +152,17 @@ def cone_croasdale(*, h, diameter, angle, friction, flexural_strength, rideup, p
     return {"H_B": h_b, "H_P": h_p, "H_R": h_r, "H_L": h_l, "H_T": h_t, "total": total}
 
 
-def ralston_g(*, angle, friction):
+def ralston_g(*, angle: ArrayLike, friction: ArrayLike) -> np.ndarray:
     """Ralston's g(alpha, mu) = (sin a + a / cos a) / (pi/2 sin^2 a + 2 mu a cos a)."""
     a, mu = _angle("angle", angle), _arr(friction)
     return (np.sin(a) + a / np.cos(a)) / (0.5 * np.pi * np.sin(a) ** 2
                                           + 2.0 * mu * a * np.cos(a))
 
 
-def cone_ralston(*, h, diameter, top_diameter, angle, friction, flexural_strength, rideup,
-                 rho_ice, gravity=9.81) -> dict:
+def cone_ralston(*, h: ArrayLike, diameter: ArrayLike, top_diameter: ArrayLike,
+                 angle: ArrayLike, friction: ArrayLike, flexural_strength: ArrayLike,
+                 rideup: ArrayLike, rho_ice: ArrayLike,
+                 gravity: ArrayLike = 9.81) -> dict[str, np.ndarray]:
     """Level-ice load on an upward-breaking cone, Ralston (1977) in the form of IEC
     61400-3:2009 Annex E (module docstring for the equations).
 
@@ -191,7 +198,7 @@ def cone_ralston(*, h, diameter, top_diameter, angle, friction, flexural_strengt
     return {"H_B": h_b, "H_R": h_r, "total": h_b + h_r}
 
 
-def breaking_period(*, h, v, c_b=5.0):
+def breaking_period(*, h: ArrayLike, v: ArrayLike, c_b: ArrayLike = 5.0) -> np.ndarray:
     """Breaking period T = c_b h / v (s) of ice of thickness ``h`` (m) moving at ``v``
     (m/s) against a cone, the broken pieces ``c_b`` ice thicknesses long; inf at rest."""
     h, v, c_b = _arr(h), _arr(v), _arr(c_b)

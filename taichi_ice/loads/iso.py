@@ -28,22 +28,24 @@ references below reproduce, and their numbers are checked in ``tests/loads/``):
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 # Määttänen (1998): strength (MPa) against stress rate (MPa/s), highest power last
 MAATTANEN_COEFFS = (2.00, 7.80, -18.57, 13.00, -2.91)
 
 
-def _arr(x):
+def _arr(x: ArrayLike) -> np.ndarray:
     return np.asarray(x, dtype=float)
 
 
-def crushing_exponent(h):
+def crushing_exponent(h: ArrayLike) -> np.ndarray:
     """ISO 19906:2010 A.8.2.4.3.3: n = -0.5 + h/5 for h < 1 m, -0.3 from 1 m (h in m)."""
     h = _arr(h)
     return np.where(h < 1.0, -0.5 + h / 5.0, -0.3)
 
 
-def crushing_iso(*, h, w, c_r, aspect_ratio: bool = False) -> dict:
+def crushing_iso(*, h: ArrayLike, w: ArrayLike, c_r: ArrayLike,
+                 aspect_ratio: bool = False) -> dict[str, np.ndarray]:
     """Global crushing load of level ice on a vertical structure, ISO 19906:2010
     A.8.2.4.3.3 (module docstring).
 
@@ -71,7 +73,7 @@ def crushing_iso(*, h, w, c_r, aspect_ratio: bool = False) -> dict:
     return {"total": p * h * w, "pressure": p, "exponent": n}
 
 
-def maattanen_strength(rate):
+def maattanen_strength(rate: ArrayLike) -> np.ndarray:
     """Määttänen's (1998) crushing strength (MPa) at the stress rate ``rate`` (MPa/s)."""
     r = _arr(rate)
     out = np.zeros_like(r)
@@ -93,7 +95,7 @@ def _curve_extrema() -> tuple:
 RATE_AT_MAX, RATE_AT_MIN = _curve_extrema()      # 0.29146, 1.32872 MPa/s
 
 
-def stress_rate(*, v, h, w, c_r):
+def stress_rate(*, v: ArrayLike, h: ArrayLike, w: ArrayLike, c_r: ArrayLike) -> np.ndarray:
     """Stress rate (MPa/s) of ice moving at ``v`` (m/s) into a vertical structure of width
     ``w`` (m), thickness ``h`` (m), strength coefficient ``c_r`` (Pa):
     ``8 C_R v / (pi w_e)``, w_e = min(w, 2 h) (IceFloe's scaling of Määttänen 1998)."""
@@ -103,7 +105,8 @@ def stress_rate(*, v, h, w, c_r):
         return np.where(we > 0, 8.0 * (c_r * 1e-6) * v / (np.pi * we), np.inf)
 
 
-def lockin_maattanen(*, v, h, w, c_r, natural_frequency=None) -> dict:
+def lockin_maattanen(*, v: ArrayLike, h: ArrayLike, w: ArrayLike, c_r: ArrayLike,
+                     natural_frequency: ArrayLike | None = None) -> dict[str, np.ndarray]:
     """Frequency lock-in indicator of a vertical structure (module docstring).
 
     The ice speed ``v`` (m/s, relative to the structure) gives the stress rate; where it

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import cones, iso
 
@@ -51,7 +52,7 @@ class Structure:
     gravity: float = 9.81
     method: str = field(init=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "method", self.params["method"]
                            if self.params["kind"] == "cone" else "iso")
 
@@ -63,7 +64,7 @@ class Structure:
 
     @property
     def name(self) -> str:
-        return self.params["name"]
+        return str(self.params["name"])
 
     def position(self, keys: tuple) -> tuple:
         """The position in the domain's point coordinates ``keys`` (("x", "y") or
@@ -74,7 +75,7 @@ class Structure:
     def components(self) -> dict:
         return COMPONENTS[self.method]
 
-    def level_ice_force(self, h) -> dict:
+    def level_ice_force(self, h: ArrayLike) -> dict[str, np.ndarray]:
         """The load's total (N) and components for level ice of thickness ``h`` (m, > 0)."""
         p = self.params
         h = np.asarray(h, float)
@@ -99,7 +100,8 @@ class Structure:
             poisson=p["poisson"], rho_water=self.rho_water, rho_ice=self.rho_ice,
             cohesion=p["cohesion"], gravity=self.gravity)
 
-    def evaluate(self, *, ice_thickness, concentration, u, v) -> dict:
+    def evaluate(self, *, ice_thickness: ArrayLike, concentration: ArrayLike, u: ArrayLike,
+                 v: ArrayLike) -> dict[str, np.ndarray]:
         """The load on the structure from sampled ice (arrays of one shape): h_i (m),
         concentration N, velocity u, v (m/s; x/y, or east/north on a lonlat grid).
 
