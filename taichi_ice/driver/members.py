@@ -202,8 +202,12 @@ def load_ensemble(case: str | Path, ensemble_file: str | Path | None = None,
                   members: int | None = None) -> Ensemble:
     """Read and check the ``[ensemble]`` table of ``case`` (or of ``ensemble_file``);
     ``members`` (``--members``) replaces ``ensemble.members``.  The case itself is
-    checked too (:func:`taichi_ice.config.load_case`)."""
-    case = Path(case)
+    checked too (:func:`taichi_ice.config.load_case`).  Either may be a shipped case's
+    name (``load_ensemble("bohai", "bohai_ensemble")``)."""
+    from ..cases_data import resolve
+    case = resolve(case)
+    if ensemble_file is not None:
+        ensemble_file = resolve(ensemble_file)
     base = load_case(case)                        # a bad case fails before anything else
     names = tuple(t["name"] for t in base["structure"])       # its [[structure]]
     src = str(ensemble_file if ensemble_file is not None else case)

@@ -81,3 +81,12 @@ def test_a_shipped_case_by_name_from_an_empty_directory(tmp_path, monkeypatch):
     assert by_name == load_case(ROOT / "cases" / "ridging.toml", ["time.duration=18"])
     (tmp_path / "ridging").write_text('[case]\nname = "mine"\n')
     assert load_case("ridging")["case"]["name"] == "mine"
+
+
+def test_an_ensemble_of_shipped_files_by_name(tmp_path, monkeypatch):
+    """``taichi-ice ensemble bohai --ensemble bohai_ensemble`` from any directory: the
+    shipped case and its 16-member table (checked, not run)."""
+    from taichi_ice.driver.members import load_ensemble
+    monkeypatch.chdir(tmp_path)
+    ens = load_ensemble("bohai", "bohai_ensemble")
+    assert ens.base["case"]["name"] == "bohai" and ens.n_members == 16
