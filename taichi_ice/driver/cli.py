@@ -72,7 +72,7 @@ RUN_EPILOG = f"""examples:
   taichi-ice run --resume runs/a --set time.duration=7200   continue, extend
 
 Output intervals must be whole numbers of time.dt.  --set takes any key of
-`taichi-ice keys`, its value as TOML (strings quoted: --set 'solver.method="jfnk"').
+`taichi-ice keys`, its value as TOML (a bare word is a string: --set solver.method=jfnk).
 
 {EXIT_CODES}"""
 
