@@ -132,17 +132,22 @@ def read_toml(path: Path, what: str) -> dict:
 
 
 def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None,
-              check_files: bool = True) -> dict:
+              check_files: bool = True, exact_times: bool = True) -> dict:
     """Read and check a case.
 
     Parameters
     ----------
-    case : path of a TOML case file, or a dict of the same shape.
+    case : path of a TOML case file, the name of a shipped case (``"ridging"``, see
+        :mod:`taichi_ice.cases_data`), or a dict of the same shape.
     overrides : ``["section.key=value", ...]`` (values parsed as TOML) or a dict
         ``{"section.key": value}``; ``structure.NAME.KEY`` sets key KEY of the
         ``[[structure]]`` named NAME.
     check_files : resolve the file keys and check that the files exist (False when
         re-reading the configuration stored in an output file, e.g. to redraw it).
+    exact_times : refuse output intervals that are not whole numbers of time steps
+        (:data:`SCHEDULE_KEYS`); False (and with ``check_files`` False) for the stored
+        configuration of a run an earlier version wrote, whose records fell at the first
+        step past each time.
 
     Returns
     -------
@@ -153,7 +158,8 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
         src, raw, stem = "case", copy.deepcopy(case), "case"
         base = Path.cwd()
     else:
-        path = Path(case)
+        from .cases_data import resolve
+        path = resolve(case)                # a shipped case's name: its file
         src, stem = str(path), path.stem
         base = path.resolve().parent
         raw = read_toml(path, "case file")
@@ -220,6 +226,8 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
                                   f"(looked for {path}); allowed: a path relative to the case file")
             cfg[section][name] = str(path)
     _check_consistency(src, cfg)
+    if exact_times and check_files:
+        check_schedules(src, cfg)
     cfg["structure"] = _check_structures(src, cfg, structures)
     return cfg
 
@@ -239,6 +247,31 @@ def _check_name(src: str, name: str) -> None:
     if size > NAME_BYTES:
         raise ConfigError(f"{src}: key 'case.name' is {size} bytes long; allowed: at most "
                           f"{NAME_BYTES} bytes (it names the run directory)")
+
+
+SCHEDULE_KEYS = ("interval", "checkpoint_interval", "series_interval", "loads_interval",
+                 "particle_interval")
+"""The ``[output]`` intervals in model time: the fields, restart files, point series, loads
+and particle tracks (0, where allowed: every step, or none)."""
+
+
+def check_schedules(src: str, cfg: dict) -> None:
+    """Each output interval a whole number of time steps, so that records fall at exactly
+    the times asked for (the clock moves by ``time.dt``; a writer writes at the first step
+    at or past its time): one line naming the keys otherwise, with the nearest allowed
+    values.  (Refused rather than a shortened step before each output time: the particle
+    method's steps stay all alike.)"""
+    dt = cfg["time"]["dt"]
+    for name in SCHEDULE_KEYS:
+        every = cfg["output"][name]
+        if every > 0 and not divides(every, dt):
+            n = every / dt
+            near = sorted({max(1, math.floor(n)) * dt, max(1, math.ceil(n)) * dt})
+            raise ConfigError(
+                f"{src}: key 'output.{name}' = {every:g} s is not a whole number of time "
+                f"steps (time.dt = {dt:g} s; records would fall at the first step past each "
+                f"time, {math.ceil(n - 1e-9) * dt:g} s for the first); allowed: a multiple of "
+                "time.dt, e.g. " + " or ".join(f"{v:g}" for v in near))
 
 
 def _override_structures(tables, items: list):
@@ -351,7 +384,8 @@ def _check_consistency(src: str, cfg: dict) -> None:
                               f"domain.{length} = {d[length]:g}; allowed: a whole fraction of it")
     nx, ny = round(d["length_x"] / g["dx"]), round(d["length_y"] / g["dy"])
     if nx < 4 or ny < 4:
-        raise ConfigError(f"{src}: the grid has {nx} x {ny} cells; allowed: at least 4 x 4 "
+        raise ConfigError(f"{src}: the grid has nx x ny = {nx} x {ny} cells; allowed: at "
+                          "least 4 x 4 "
                           "(grid.dx, grid.dy against domain.length_x, domain.length_y)")
     if nx * ny > 50_000_000:
         raise ConfigError(f"{src}: the grid has {nx * ny} cells; allowed: at most 5e7")
