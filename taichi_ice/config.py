@@ -201,8 +201,11 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
             path = Path(value).expanduser()
             path = path if path.is_absolute() else base / path
             if not path.is_file():
+                make = cfg["case"]["inputs"]
                 raise ConfigError(f"{src}: key '{section}.{name}' = {value!r}: file not found "
-                                  f"(looked for {path}); allowed: a path relative to the case file")
+                                  f"(looked for {path}); allowed: a path relative to the case file"
+                                  + (f"; the case's files are written by: {make}" if make
+                                     else ""))
             cfg[section][name] = str(path)
     _check_consistency(src, cfg)
     cfg["structure"] = _check_structures(src, cfg, structures)

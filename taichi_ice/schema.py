@@ -50,6 +50,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "name": Key(str, "", doc="run name, and the default output directory "
                                    "runs/<name>; default: the case file's stem"),
         "description": Key(str, "", doc="free text, copied into the output"),
+        "inputs": Key(str, "", doc="the command that writes the case's generated input "
+                                   "files, named when one of them is missing (e.g. python "
+                                   "tools/make_hindcast_inputs.py); empty: none"),
     },
     "domain": {
         "kind": Key(str, "basin", choices=("basin", "arctic", "lonlat"),

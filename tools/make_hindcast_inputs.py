@@ -84,6 +84,7 @@ from pathlib import Path
 import numpy as np
 
 ERA5_NAME, CMEMS_NAME = "era5_u10v10.nc", "cmems_uo_vo.nc"
+CASE_DIR = Path(__file__).resolve().parents[1] / "cases" / "arctic_hindcast"
 DAY = 86400.0
 PERIOD = 30 * DAY                  # the pattern repeats
 INFLOW_DEG = 20.0                  # cross-isobar turning of the surface wind
@@ -407,7 +408,9 @@ def _start(text: str) -> dt.datetime:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path("cases/arctic_hindcast"))
+    ap.add_argument("--out", type=Path, default=CASE_DIR,
+                    help="folder (default: the repository's cases/arctic_hindcast, where the "
+                         "case looks)")
     ap.add_argument("--start", type=_start, default=_start("2024-04-01"),
                     help="first record, UTC (default 2024-04-01, the case's time.start)")
     ap.add_argument("--days", type=float, default=30.0,
