@@ -23,8 +23,9 @@ Layouts (``ncdump -h`` of the files says the rest):
   goes by the names), ``coordinates = "number valid_time latitude longitude expver"``
   and the GRIB_* attributes of cfgrib.  ``--packed``: ``u10``/``v10`` int16 with
   ``scale_factor``, ``add_offset``, ``_FillValue`` and ``missing_value`` -32767, packed
-  from each variable's range as ECMWF packed its older NetCDF files (``(max - min) /
-  (2^16 - 2)``, offset at mid-range).  One record a chunk, zlib.
+  from each variable's range as ECMWF's older NetCDF files are (offset at mid-range,
+  the range over ``2^16 - 4`` steps: values from -32766 to 32766, never the fill value).
+  One record a chunk, zlib.
 * ``cmems_uo_vo.nc`` -- the global Copernicus Marine analysis and forecast
   (GLOBAL_ANALYSISFORECAST_PHY_001_024, dataset
   ``cmems_mod_glo_phy-cur_anfc_0.083deg_P1D-m``, daily means) as ``copernicusmarine
@@ -295,7 +296,7 @@ def write_era5(path: Path, start: dt.datetime, days: float, res: float, lat_min:
                 var = nc.createVariable(name, "i2", dims, fill_value=np.int16(PACK_FILL),
                                         zlib=True, complevel=1, chunksizes=chunks)
                 lo, hi = ranges[k]
-                scale = (hi - lo) / (2 ** 16 - 2) if hi > lo else 1.0
+                scale = (hi - lo) / (2 ** 16 - 4) if hi > lo else 1.0
                 var.setncatts({"scale_factor": scale, "add_offset": 0.5 * (hi + lo),
                                "missing_value": np.int16(PACK_FILL)})
             else:
