@@ -142,6 +142,58 @@ def test_cmems_layout_daily_with_nan_land(files):
     assert 0.05 < np.nanmax(speed) < 0.2
 
 
+@pytest.fixture(scope="module")
+def fine(tmp_path_factory):
+    """Six hours of winds and a day of currents on a 0.5-degree grid."""
+    out = tmp_path_factory.mktemp("fine")
+    tool.main(["--out", str(out), "--days", "0.25", "--res", "0.5", "--current-res", "0.5",
+               "--lat-min", str(LAT_MIN)])
+    return out
+
+
+def _read_on_the_plane(path, kind, points, t, water=None):
+    """The package's reader of wind.file / current.file, on Arctic-plane points."""
+    from taichi_ice.forcing.gridded import read_vector_netcdf
+    data = read_vector_netcdf(path, f"{kind}.file", kind, START, 6 * 3600.0, "xy",
+                              crs="EPSG:3413", fill_distance=2.0, cell=100e3)
+    try:
+        for c in ("u", "v"):
+            data.prepare(c, *points, water=water)
+        return data.at(t, "u"), data.at(t, "v")
+    finally:
+        data.close()
+
+
+def test_the_files_reach_the_arctic_plane_as_the_pattern(fine):
+    from taichi_ice.domain.arctic import land_mask, lonlat
+    """Read by the package's own reader onto the Arctic domain's plane (EPSG:3413, whose
+    x axis turns with longitude), the ERA5-layout winds and the CMEMS-layout currents are
+    the pattern's plane components to the interpolation error of the 0.5-degree grid;
+    the currents at open-ocean points away from the coast (the NaN land filled)."""
+    x = np.linspace(-3.1e6, 3.1e6, 32)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    t = 3 * 3600.0                                    # a record's time: space error only
+    u, v = _read_on_the_plane(fine / tool.ERA5_NAME, "wind", (X, Y), t)
+    ur, vr = tool.plane_wind(X, Y, t)
+    err = np.hypot(u - ur, v - vr)
+    # (measured: 7e-4 of the RMS wind, 0.014 m/s at most, against winds up to 11 m/s)
+    assert np.sqrt(np.mean(err ** 2)) < 0.003 * np.sqrt(np.mean(ur ** 2 + vr ** 2))
+    assert err.max() < 0.05
+    lon, lat = lonlat(X, Y)
+    near = np.zeros(X.shape, bool)                  # any land within ~100 km
+    for dx in (-1e5, 0.0, 1e5):
+        for dy in (-1e5, 0.0, 1e5):
+            near |= land_mask(*lonlat(X + dx, Y + dy)).astype(bool)
+    water = land_mask(lon, lat) == 0
+    u, v = _read_on_the_plane(fine / tool.CMEMS_NAME, "current", (X, Y), 0.0, water=water)
+    ur, vr = tool.plane_current(X, Y, 0.0)
+    open_sea = water & ~near
+    assert open_sea.sum() > 250
+    err = np.hypot(u - ur, v - vr)[open_sea]
+    assert err.max() < 0.001            # m/s, against up to 0.08 (measured: 6e-4)
+    assert np.isfinite(u[water]).all() and np.isfinite(v[water]).all()
+
+
 def cli(*args, cwd):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     return subprocess.run([sys.executable, "-m", "taichi_ice", *args], cwd=cwd, env=env,
