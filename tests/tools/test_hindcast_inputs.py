@@ -1,7 +1,7 @@
 """tools/make_hindcast_inputs.py writes the layouts it claims (ERA5 from the new CDS,
 float32 and int16 packed; CMEMS daily currents with NaN land), its values are the
 analytic pattern turned to eastward/northward by the projection's own geometry, and
-cases/arctic_hindcast.toml runs from its files (at 200 km, a day)."""
+cases/arctic_hindcast.toml runs from its files (at 200 km, a day; slow layer)."""
 import datetime as dt
 import importlib.util
 import os
@@ -211,8 +211,11 @@ def test_missing_file_names_the_tool(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_case_runs_from_the_files(files, tmp_path):
-    """A day of the hindcast at 200 km from the 2-degree files: it runs, and the ice
+    """(Slow: 40 s here, most of it the model's kernels compiling; the default layer has
+    the files read onto the plane above.)  A day of the hindcast at 200 km from the
+    2-degree files: it runs, and the ice
     moves under the files' wind and current, at a free-drift-like speed."""
     out = tmp_path / "run"
     args = ["run", str(CASE), "--out", str(out), "--set", "grid.dx=200000.0",
