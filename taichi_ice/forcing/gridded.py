@@ -14,6 +14,7 @@ file, the case key and what is allowed.
 """
 from __future__ import annotations
 
+import contextlib
 from datetime import datetime
 import math
 from pathlib import Path
@@ -43,6 +44,28 @@ _THICKNESS_VAR = (("thickness", "sit", "hi", "ice_thickness"), ("sea_ice_thickne
 _CONCENTRATION_VAR = (("concentration", "sic", "aice", "siconc"), ("sea_ice_area_fraction",))
 
 
+# HDF5 chunk cache of each variable of a forcing file.  netCDF-C gives every variable
+# 64 MB, filled as records are read: the reader reads each record once (the check at the
+# start, then the two around the model time, which it keeps itself), so the cache only
+# grew the memory of a run with the records it had passed, up to 64 MB a variable
+# (a 30-day Arctic run at 100 km took 10 % more than a 1-day one for it).  4 MB holds a
+# chunk of a whole 0.25-degree global record.
+CHUNK_CACHE_BYTES = 4 * 2 ** 20
+
+
+@contextlib.contextmanager
+def _chunk_cache(size: int):
+    """netCDF4's default chunk cache set to ``size`` bytes for the files opened inside
+    (each variable takes it when the file is opened), restored after."""
+    import netCDF4
+    old = netCDF4.get_chunk_cache()
+    netCDF4.set_chunk_cache(size, old[1], old[2])
+    try:
+        yield
+    finally:
+        netCDF4.set_chunk_cache(*old)
+
+
 def _open(path, key):
     import xarray as xr
     p = Path(path)
@@ -58,7 +81,8 @@ def _open(path, key):
     if cut:                  # a classic file's missing end would read as zeros
         raise _fail(path, key, cut)
     try:
-        return xr.open_dataset(p, decode_times=False, decode_timedelta=False)
+        with _chunk_cache(CHUNK_CACHE_BYTES):
+            return xr.open_dataset(p, decode_times=False, decode_timedelta=False)
     except Exception as e:  # xarray/netCDF4/h5py raise many kinds for a bad file
         why = "no NetCDF reader recognises it" if "did not find a match" in str(e) else _why(e)
         raise _fail(path, key, f"cannot read as NetCDF ({why})") from None
