@@ -14,7 +14,6 @@ file, the case key and what is allowed.
 """
 from __future__ import annotations
 
-import contextlib
 from datetime import datetime
 import math
 from pathlib import Path
@@ -44,28 +43,6 @@ _THICKNESS_VAR = (("thickness", "sit", "hi", "ice_thickness"), ("sea_ice_thickne
 _CONCENTRATION_VAR = (("concentration", "sic", "aice", "siconc"), ("sea_ice_area_fraction",))
 
 
-# HDF5 chunk cache of each variable of a forcing file.  netCDF-C gives every variable
-# 64 MB, filled as records are read: the reader reads each record once (the check at the
-# start, then the two around the model time, which it keeps itself), so the cache only
-# grew the memory of a run with the records it had passed, up to 64 MB a variable
-# (a 30-day Arctic run at 100 km took 10 % more than a 1-day one for it).  4 MB holds a
-# chunk of a whole 0.25-degree global record.
-CHUNK_CACHE_BYTES = 4 * 2 ** 20
-
-
-@contextlib.contextmanager
-def _chunk_cache(size: int):
-    """netCDF4's default chunk cache set to ``size`` bytes for the files opened inside
-    (each variable takes it when the file is opened), restored after."""
-    import netCDF4
-    old = netCDF4.get_chunk_cache()
-    netCDF4.set_chunk_cache(size, old[1], old[2])
-    try:
-        yield
-    finally:
-        netCDF4.set_chunk_cache(*old)
-
-
 def _open(path, key):
     import xarray as xr
     p = Path(path)
@@ -81,8 +58,7 @@ def _open(path, key):
     if cut:                  # a classic file's missing end would read as zeros
         raise _fail(path, key, cut)
     try:
-        with _chunk_cache(CHUNK_CACHE_BYTES):
-            return xr.open_dataset(p, decode_times=False, decode_timedelta=False)
+        return xr.open_dataset(p, decode_times=False, decode_timedelta=False)
     except Exception as e:  # xarray/netCDF4/h5py raise many kinds for a bad file
         why = "no NetCDF reader recognises it" if "did not find a match" in str(e) else _why(e)
         raise _fail(path, key, f"cannot read as NetCDF ({why})") from None
@@ -343,6 +319,14 @@ class _Window:
     def local(self, rows, cols):
         return (rows - self.r0) * self.width + self._colmap[cols]
 
+    def node_values(self, field) -> np.ndarray:
+        """A (ny, nx) field of the file's grid at the window's flat nodes (kept)."""
+        key = id(field)
+        if getattr(self, "_node_key", None) != key:
+            r, c = self.file_nodes()
+            self._node_key, self._node_vals = key, field[r, c]
+        return self._node_vals
+
     def file_nodes(self):
         """File (rows, cols) of the window's flat nodes."""
         cols = np.concatenate([np.arange(a, b) for a, b in self.cols])
@@ -455,7 +439,7 @@ class GriddedForcing:
         todo = [c for c in comps if c not in self._scan]
         if todo:
             nrec = len(self._t)
-            block = max(1, int(2 ** 21 // max(1, win.size)))       # ~16 MB of float64
+            block = max(1, int(2 ** 18 // max(1, win.size)))       # ~2 MB of float64
             limit = SPEED_LIMIT[self.kind]
             for c in todo:
                 nan_count = np.zeros(win.size, np.int64)
@@ -533,6 +517,11 @@ class GriddedForcing:
         ax, ay = px.ravel()[active], py.ravel()[active]
         points = np.flatnonzero(active)
         grid = self.grid
+        if not points.size:                      # nothing needs a value: zeros
+            none = np.zeros((4, 0), int)
+            self._prepared[name] = _Prepared(component, none, none, none, np.zeros((4, 0)),
+                                             None, (component,), active, shape)
+            return
         rows, cols, w = grid.locate(self.source, self.key, self.frame, ax, ay)
         s = grid.grid_angle(self.frame, ax, ay, rows, cols, w)
         turns = s is not None or grid.node_angle() is not None
@@ -630,8 +619,7 @@ class GriddedForcing:
                     data = self._comp[c].read(k, k + 1, self._window)[0].ravel()
                     raw[c] = np.where(np.isnan(data), 0.0, data)
             if node is not None:                 # the grid's own x/y -> east/north
-                r, c = self._window.file_nodes()
-                a = node[r, c]
+                a = self._window.node_values(node)
                 u, v = raw["u"], raw["v"]
                 raw["u"], raw["v"] = u * np.cos(a) - v * np.sin(a), u * np.sin(a) + v * np.cos(a)
             self._raw[k] = raw
@@ -640,6 +628,8 @@ class GriddedForcing:
         return raw
 
     def _record(self, p: _Prepared, k: int) -> np.ndarray:
+        if not p.idx.size:
+            return np.zeros(p.active.size)
         vals = p.cache.get(k)
         if vals is None:
             raw = self._records(k)
@@ -746,7 +736,7 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     start = _aware(start)
     frame = ModelFrame(coords, crs)
     (uspec, vspec) = _VECTOR_VARS[kind]
-    ds = _open(path, key)
+    ds = _open_streaming(path, key)
     try:
         what = "wind" if kind == "wind" else "sea water velocity"
         names = {"u": _find_var(ds, path, key, uspec, f"eastward {what}"),
@@ -780,6 +770,25 @@ def read_vector_netcdf(path, key: str, kind: str, start: datetime | None, durati
     return GriddedForcing(source=path, key=key, kind=kind, names=names, times=times,
                           grid=grid, components=comps, frame=frame, start=start,
                           fill_distance=fill_distance, cell=cell, handle=ds)
+
+
+CHUNK_CACHE = 8 * 2 ** 20     # bytes of HDF5 chunk cache per variable of a forcing file
+
+
+def _open_streaming(path, key):
+    """:func:`_open` with a small HDF5 chunk cache: the run reads each record once, in
+    order, so netCDF-C's default (64 MB a variable) only grows the memory with the
+    file's length until it is full."""
+    try:
+        import netCDF4
+    except ImportError:        # another engine reads it: nothing to set
+        return _open(path, key)
+    old = netCDF4.get_chunk_cache()
+    netCDF4.set_chunk_cache(CHUNK_CACHE, old[1], old[2])
+    try:
+        return _open(path, key)
+    finally:
+        netCDF4.set_chunk_cache(*old)
 
 
 class _DimLabel:

@@ -306,7 +306,8 @@ DOMAINS = {"across 0": (-1.5, 1.5, 50.0, 51.5), "across 180": (178.0, 182.0, 64.
 @pytest.mark.parametrize("domain", sorted(DOMAINS))
 @pytest.mark.parametrize("layout", ["era5 0..360", "era5 -180..180", "era5 packed",
                                     "curvilinear east", "curvilinear angle",
-                                    "curvilinear grid", "curvilinear cice"])
+                                    "curvilinear grid", "curvilinear cice",
+                                    "curvilinear global"])
 def test_lonlat_layouts_give_the_field_at_the_faces(tmp_path, domain, layout):
     """ERA5's 0 .. 359.5 and -180 .. 179.5 global layouts (periodic: the domain crosses
     their seam at 0 or 180 degrees) and 2-D grids give the field at the faces: exactly
@@ -320,6 +321,16 @@ def test_lonlat_layouts_give_the_field_at_the_faces(tmp_path, domain, layout):
         p = era5(tmp_path / "f.nc", fu, fv, step=0.5, packed=layout.endswith("packed"),
                  west=-180.0 if "-180" in layout else 0.0)
         f = read_vector_netcdf(p, KEY, "wind", START_2005, 3600.0, "lonlat")
+        assert f.grid.periodic
+    elif layout == "curvilinear global":     # ERA5's nodes as 2-D arrays: periodic in i
+        e = xr.open_dataset(era5(tmp_path / "e.nc", fu, fv, step=0.5)).load()
+        LAT, LON = np.meshgrid(e.latitude.values, e.longitude.values, indexing="ij")
+        ds = xr.Dataset({n: (("nj", "ni"), e[n].values[0], {"units": "m/s"})
+                         for n in ("u10", "v10")})
+        ds["nav_lon"] = (("nj", "ni"), LON, {"units": "degrees_east"})
+        ds["nav_lat"] = (("nj", "ni"), LAT, {"units": "degrees_north"})
+        ds.to_netcdf(tmp_path / "f.nc")
+        f = read_vector_netcdf(tmp_path / "f.nc", KEY, "wind", None, 3600.0, "lonlat")
         assert f.grid.periodic
     else:
         p = curvilinear(tmp_path / "f.nc", fu, fv, c0, c1, layout.split()[1])
@@ -504,13 +515,14 @@ def test_lonlat_coastal_case_runs_alike_from_every_layout(tmp_path, cpu_arch):
 
 
 def test_lonlat_model_takes_era5_wind_and_cmems_current_on_its_faces(tmp_path, cpu_arch):
-    """The Channel case built from an ERA5 -180 .. 179.5 wind and a CMEMS current with
-    NaN land: the grid's wind is the field at its faces, exactly (linear field), and its
-    current at the water faces within the coast's reach; land faces get 0."""
+    """The Channel case (across 0 degrees) built from an ERA5 0 .. 359.5 wind (its seam in
+    the domain) and a CMEMS current with NaN land: the grid's wind is the field at its
+    faces, exactly (a linear field), and its current at the water faces within the
+    coast's reach; land faces get 0."""
     from taichi_ice.core.model import Model
     fu, fv = linear(0.0, 50.25, WU), linear(0.0, 50.25, WV)
     cu, cv = linear(0.0, 50.0, CU), linear(0.0, 50.0, CV)
-    wind = era5(tmp_path / "e1.nc", fu, fv, step=0.5, west=-180.0)
+    wind = era5(tmp_path / "e0.nc", fu, fv, step=0.5)
     cur, land = cmems(tmp_path / "cmems.nc", cu, cv)
     m = Model(channel_case(tmp_path, wind, cur))
     (ux, uy), (vx, vy) = m.face_positions()
@@ -566,3 +578,69 @@ def test_points_prepared_before_the_window_grows_keep_their_values(tmp_path):
     assert f._window.size > small
     np.testing.assert_allclose(f.at(9000.0, "a"), fu(X1, Y1), atol=1e-9)
     np.testing.assert_allclose(f.at(9000.0, "b"), fv(X2, Y2), atol=1e-9)
+    f.prepare("none", X2, Y2, "u", water=np.zeros(X2.shape, bool))   # all land: zeros
+    np.testing.assert_array_equal(f.at(9000.0, "none"), np.zeros(X2.shape))
+
+
+def _refused(fn, path, match):
+    with pytest.raises(ConfigError) as info:
+        fn()
+    msg = str(info.value)
+    assert "\n" not in msg and str(path) in msg and f"({KEY})" in msg, msg
+    assert match in msg, msg
+
+
+def test_bad_grids_are_refused_in_one_line(tmp_path):
+    """A grid_mapping naming no variable or no CRS, an angle in unknown units, a point
+    outside a 2-D grid, x/y without a grid_mapping on a lonlat case, lon/lat on a basin."""
+    fu, fv = linear(0.0, 50.0, WU), linear(0.0, 50.0, WV)
+    own = arctic_xy_file(tmp_path / "own.nc", fu, fv, dx=400e3)
+    ds = xr.open_dataset(own).load()
+    ds["u"].attrs["grid_mapping"] = "nowhere"
+    ds.to_netcdf(tmp_path / "gm.nc")
+    _refused(lambda: read_vector_netcdf(tmp_path / "gm.nc", KEY, "wind", None, 1.0, "lonlat"),
+             tmp_path / "gm.nc", "grid_mapping 'nowhere', which names no variable")
+    ds = xr.open_dataset(own).load()
+    ds["crs"].attrs = {"grid_mapping_name": "no_such_projection"}
+    ds.to_netcdf(tmp_path / "crs.nc")
+    _refused(lambda: read_vector_netcdf(tmp_path / "crs.nc", KEY, "wind", None, 1.0,
+                                        "lonlat"), tmp_path / "crs.nc",
+             "grid_mapping 'crs' is not a CRS pyproj can read")
+    ds = xr.open_dataset(own).load().drop_vars("crs")
+    for n in ("u", "v"):
+        del ds[n].attrs["grid_mapping"]
+    ds.to_netcdf(tmp_path / "plain.nc")
+    _refused(lambda: read_vector_netcdf(tmp_path / "plain.nc", KEY, "wind", None, 1.0,
+                                        "lonlat"), tmp_path / "plain.nc",
+             "without a grid_mapping but the case's grid is longitude/latitude")
+    cv = curvilinear(tmp_path / "cv.nc", fu, fv, 0.0, 50.0, "angle")
+    ds = xr.open_dataset(cv).load()
+    ds["ANGLE"].attrs["units"] = "gradians"
+    ds.to_netcdf(tmp_path / "angle.nc")
+    _refused(lambda: read_vector_netcdf(tmp_path / "angle.nc", KEY, "wind", None, 1.0,
+                                        "lonlat"), tmp_path / "angle.nc",
+             "angle variable 'ANGLE' has units 'gradians'; allowed: radians or degrees")
+    f = read_vector_netcdf(cv, KEY, "wind", None, 1.0, "lonlat")
+    _refused(lambda: f.prepare("u", [0.0, 9.0], [50.0, 50.0]), cv,
+             "point 1 at (lon=9 deg, lat=50 deg) is in none of the cells of its 2-D TLON/TLAT")
+    era = era5(tmp_path / "era5.nc", fu, fv)
+    _refused(lambda: read_vector_netcdf(era, KEY, "wind", START_2005, 1.0, "xy"), era,
+             "the file's grid is longitude/latitude (longitude, latitude) but the case's "
+             "grid is x/y in metres")
+
+
+@pytest.mark.slow
+def test_a_month_of_hourly_era5_needs_the_memory_of_a_day():
+    """tools/forcing_rss.py: the peak RSS of reading 30 days of hourly 0.25 deg ERA5 for
+    the 25 km Arctic's faces is within 10 % of that of 1 day."""
+    import importlib.util
+    import tempfile
+    from pathlib import Path
+    tool = Path(__file__).resolve().parents[2] / "tools" / "forcing_rss.py"
+    spec = importlib.util.spec_from_file_location("forcing_rss", tool)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with tempfile.TemporaryDirectory() as tmp:
+        one, month = mod.measure([1, 30], 0.25, 25000.0, Path(tmp))
+    assert month["records"] == 721 and one["records"] == 25
+    assert month["rss_mib"] <= 1.1 * one["rss_mib"], (one, month)
