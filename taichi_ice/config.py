@@ -222,8 +222,11 @@ def load_case(case: str | Path | dict, overrides: list[str] | dict | None = None
                                   "names of at most 255 bytes, relative to the case "
                                   "file") from None
             if not found:
+                make = cfg["case"]["inputs"]
                 raise ConfigError(f"{src}: key '{section}.{name}' = {value!r}: file not found "
-                                  f"(looked for {path}); allowed: a path relative to the case file")
+                                  f"(looked for {path}); allowed: a path relative to the case file"
+                                  + (f"; the case's files are written by: {make}" if make
+                                     else ""))
             cfg[section][name] = str(path)
     _check_consistency(src, cfg)
     if exact_times and check_files:

@@ -51,6 +51,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                    "runs/<name>: a plain name (no / or \\, not . or .., "
                                    "at most 246 bytes); default: the case file's stem"),
         "description": Key(str, "", doc="free text, copied into the output"),
+        "inputs": Key(str, "", doc="the command that writes the case's generated input "
+                                   "files, named when one of them is missing (e.g. python "
+                                   "tools/make_hindcast_inputs.py); empty: none"),
     },
     "domain": {
         "kind": Key(str, "basin", choices=("basin", "arctic", "lonlat"),
