@@ -141,9 +141,9 @@ def test_udunits_and_noleap_files_give_the_same_run(cpu_arch, tmp_path):
           False)
     write(tmp_path / "wind_kmh.nc", wind_kmh, "km/h", True)
     write(tmp_path / "cur_cms.nc", current_cms, "cm s-1", True)
-    case = {**BASE, "time": {"dt": 60.0, "duration": 300.0,
+    case = {**BASE, "time": {"dt": 60.0, "duration": 240.0,
                              "start": "2004-03-01T08:00:00+08:00"},
-            "output": {"interval": 150.0, "pictures": False}}
+            "output": {"interval": 120.0, "pictures": False}}
     for name, wind, cur in (("ms", "wind_ms.nc", "cur_ms.nc"),
                             ("other", "wind_kmh.nc", "cur_cms.nc")):
         taichi_ice.run({**case, "wind": {"file": str(tmp_path / wind)},

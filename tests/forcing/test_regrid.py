@@ -154,7 +154,9 @@ def test_arctic_own_grid_file_with_grid_mapping_equals_the_era5_file(tmp_path):
 def thin_ice_file(path):
     """Thin, loose ice (10 cm, 30 %) over the whole Arctic plane: free drift."""
     x = np.linspace(-3.3e6, 3.3e6, 12)
-    ds = xr.Dataset({"thickness": (("y", "x"), np.full((12, 12), 0.1), {"units": "m"}),
+    ds = xr.Dataset({"thickness": (("y", "x"), np.full((12, 12), 0.1),
+                                   {"units": "m", "standard_name": "sea_ice_thickness",
+                                    "cell_methods": "area: mean where sea_ice"}),
                      "concentration": (("y", "x"), np.full((12, 12), 0.3), {"units": "1"})},
                     coords={"x": ("x", x, {"units": "m"}), "y": ("y", x, {"units": "m"})})
     ds.to_netcdf(path)
