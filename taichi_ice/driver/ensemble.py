@@ -410,7 +410,8 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple,
     ``series_<point>_ensemble.png``, ``loads_<structure>_ensemble.png``."""
     import xarray as xr
     from ..output.fields import write_netcdf
-    from .loadstats import flag_fractions, load_stat_names, loads_picture, peak_force
+    from .loadstats import flag_fractions, load_stat_names, peak_force
+    from ..viz.series import ensemble_loads_picture, ensemble_series_picture
     ds = xr.open_zarr(store, decode_times=False)
     ok = ds["member_status"].load() == "done"
     sub = ds.isel(member=np.flatnonzero(ok.values))
@@ -441,17 +442,6 @@ def _statistics(store: Path, out: Path, stations: list, percentiles: tuple,
     st.attrs.update(ensemble_members=int(ok.sum()), ensemble_members_total=int(ds.sizes["member"]))
     path = out / "statistics.nc"
     write_netcdf(path, st)
-    pics = [_series_picture(sub, st, k, name, out) for k, name in enumerate(stations)]
-    pics += [loads_picture(sub, st, k, name, out) for k, name in enumerate(structures)]
+    pics = [ensemble_series_picture(sub, st, k, name, out) for k, name in enumerate(stations)]
+    pics += [ensemble_loads_picture(sub, st, k, name, out) for k, name in enumerate(structures)]
     return path, pics
-
-
-def _series_picture(sub, st, k: int, name: str, out: Path) -> Path:
-    from ..output.points import save_time_figure
-    from .loadstats import spread_panels
-    where = {"station": k}
-    fig, axes, _ = spread_panels(sub, st, "series_time", [
-        (0, "series_thickness", where, 100.0, "thickness (cm)"),
-        (1, "series_concentration", where, 1.0, "concentration")], 2)
-    return save_time_figure(fig, axes, f"{name}: {sub.sizes['member']} members",
-                            out / f"series_{name}_ensemble.png")

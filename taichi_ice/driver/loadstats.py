@@ -27,7 +27,6 @@ from pathlib import Path
 import numpy as np
 
 from ..loads.structures import COMPONENTS
-from ..output.points import save_time_figure, time_panels
 
 # load_<var> with mean, spread and percentiles: the force, its components (those of the
 # methods the case uses), the ice the structure sees
@@ -97,53 +96,3 @@ def peak_force(sub, percentiles) -> dict:
             a, long_name="ensemble percentiles of the members' largest ice force",
             cell_methods="load_time: maximum member: percentile"),
     }
-
-
-def spread_panels(sub, st, time: str, rows: list, panels: int):
-    """A figure of ``panels`` panels over the hours from the start of ``sub[time]``; in
-    panel k of each row (k, variable v, selection, scale, y label) every member of
-    ``sub[v]`` (grey), the percentile band of ``st[v + "_percentile"]`` and the mean
-    ``st[v + "_mean"]``.  Returns (figure, axes, hours)."""
-    t = np.asarray(sub[time].values, float)   # seconds (the store read undecoded)
-    hours = (t - t[0]) / 3600.0 if t.size else t
-    fig, axes = time_panels(panels, 2.5 * panels + 0.5)
-    q = st["percentile"].values
-    for k, v, where, scale, label in rows:
-        ax = axes[k]
-        for row in sub[v].isel(where).values * scale:
-            ax.plot(hours, row, color="0.6", lw=0.6)
-        pct = st[f"{v}_percentile"].isel(where).values * scale
-        ax.fill_between(hours, pct[0], pct[-1], color="C0", alpha=0.25,
-                        label=f"{q[0]:g}-{q[-1]:g} percentile")
-        ax.plot(hours, st[f"{v}_mean"].isel(where).values * scale, color="C0", lw=2,
-                label="ensemble mean")
-        ax.set_ylabel(label)
-        ax.legend(fontsize=8, loc="best")
-    return fig, axes, hours
-
-
-def loads_picture(sub, st, k: int, name: str, out: Path) -> Path:
-    """``loads_<name>_ensemble.png``: each member's ice force on structure ``k`` (grey),
-    the ensemble mean and the percentile band, in MN; the ice thickness h_i it meets; the
-    fraction of members loading it (crushing or bending) and with lock-in possible."""
-    where = {"structure": k}
-    fig, axes, hours = spread_panels(sub, st, "load_time", [
-        (0, "load_force", where, 1e-6, "ice force (MN)"),
-        (1, "load_ice_thickness", where, 100.0, "ice thickness h_i (cm)")], 3)
-    ax = axes[2]
-    if "load_failure_mode_fraction" in st:
-        fm = st["load_failure_mode_fraction"].isel(structure=k)
-        loaded = fm.sel(failure_mode_state=[s for s in ("crushing", "bending")
-                                            if s in fm["failure_mode_state"].values])
-        ax.step(hours, loaded.sum("failure_mode_state").values, where="post", color="C3",
-                label="loading it (crushing or bending)")
-    if "load_lockin_fraction" in st:
-        lk = st["load_lockin_fraction"].isel(structure=k)
-        if "lockin_possible" in lk["lockin_state"].values:
-            ax.step(hours, lk.sel(lockin_state="lockin_possible").values, where="post",
-                    color="C1", label="lock-in possible")
-    ax.set_ylim(-0.03, 1.03)
-    ax.set_ylabel("fraction of members")
-    ax.legend(fontsize=8, loc="best")
-    return save_time_figure(fig, axes, f"{name}: {sub.sizes['member']} members",
-                            out / f"loads_{name}_ensemble.png")

@@ -17,8 +17,7 @@ import xarray as xr
 
 from ..domain.keys import point_keys
 from ..loads.structures import FAILURE_MODES, LOCKIN_FLAGS, Structure
-from .points import (PointSeries, hours_from_start, save_time_figure, time_panels,
-                     write_stations)
+from .points import PointSeries, write_stations
 
 ICE_VARS = ("thickness", "ice_thickness", "concentration", "u_ice", "v_ice", "ice_speed")
 
@@ -117,34 +116,3 @@ class StructureLoads:
         """``loads_<name>.nc`` for each structure (written whole, through a temporary
         name)."""
         return write_stations(out, "loads", self.datasets(attrs))
-
-
-def loads_figure(ds: xr.Dataset, path: Path, title: str = "") -> Path:
-    """The load series of one structure: force (and its components), the ice thickness
-    and concentration, the ice speed and the failure mode."""
-    hours = hours_from_start(ds["time"].values)
-    fig, axes = time_panels(4, 8.5)
-    axes[0].plot(hours, ds["force"] / 1e6, color="k", label="total")
-    for k in [v for v in ds.data_vars if v.startswith("H_")]:
-        axes[0].plot(hours, ds[k] / 1e6, lw=0.8, label=k)
-    axes[0].set_ylabel("ice force (MN)")
-    axes[0].legend(fontsize=8, loc="best", ncol=3)
-    axes[1].plot(hours, ds["ice_thickness"] * 100, color="C0", label="h_i")
-    axes[1].set_ylabel("ice thickness h_i (cm)")
-    axes[1].ticklabel_format(axis="y", useOffset=False)
-    twin = axes[1].twinx()
-    twin.plot(hours, ds["concentration"], color="C2", lw=0.8)
-    twin.set_ylabel("concentration", color="C2")
-    twin.set_ylim(-0.02, 1.05)
-    axes[2].plot(hours, ds["ice_speed"], color="C3")
-    axes[2].set_ylabel("ice speed (m/s)")
-    if np.isfinite(ds["load_period"]).any():
-        tw = axes[2].twinx()
-        tw.plot(hours, ds["load_period"], color="C1", lw=0.8)
-        tw.set_ylabel("load period (s)", color="C1")
-    flags = ds["failure_mode"].attrs.get("flag_meanings", "").split()
-    axes[3].step(hours, ds["failure_mode"], where="post", color="C4")
-    axes[3].set_yticks(range(len(flags)))
-    axes[3].set_yticklabels([f.replace("_", " ") for f in flags], fontsize=8)
-    axes[3].set_ylabel("failure mode")
-    return Path(save_time_figure(fig, axes, title, path))

@@ -207,55 +207,19 @@ def dominant_period(t, u, v, periods=None) -> float:
     return best_p
 
 
+def resolved_period(t, u, v, min_cycles: float = 3.0) -> float:
+    """:func:`dominant_period` where the series spans at least ``min_cycles`` of it, else
+    NaN: a period fitted to less than a few cycles of the record is not resolved (12 h of
+    series do not tell an 8 h period from a trend)."""
+    t = np.asarray(t, float)
+    per = dominant_period(t, u, v)
+    if not np.isfinite(per) or t.size < 2 or (t[-1] - t[0]) < min_cycles * per:
+        return float("nan")
+    return per
+
+
 def hours_from_start(t: np.ndarray) -> np.ndarray:
     """A series' time axis in hours from its first record (dates, or seconds)."""
     if np.issubdtype(t.dtype, np.datetime64):
         return (t - t[0]).astype("timedelta64[s]").astype(float) / 3600.0
     return np.asarray(t, float) / 3600.0
-
-
-def time_panels(n: int, height: float):
-    """(figure, axes) of ``n`` stacked panels sharing a time axis, headless (Agg): the
-    layout of the point series', the loads' and the ensembles' pictures."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt.subplots(n, 1, figsize=(7.5, height), sharex=True, dpi=100)
-
-
-def save_time_figure(fig, axes, title: str, path):
-    """Label the bottom panel's hours, title the figure, write it to ``path``, close it;
-    returns ``path``."""
-    import matplotlib.pyplot as plt
-    axes[-1].set_xlabel("hours from the start")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
-
-
-def series_figure(ds: xr.Dataset, path: Path, title: str = "") -> Path:
-    """Fig. 6 of the paper: thickness, concentration, ice speed, sea level and current."""
-    hours = hours_from_start(ds["time"].values)
-    fig, axes = time_panels(4, 8.5)
-    axes[0].plot(hours, ds["thickness"] * 100, label="mean thickness N h_i")
-    axes[0].plot(hours, ds["ice_thickness"] * 100, "--", label="h_i")
-    axes[0].axhspan(9, 13, color="0.85", zorder=0, label="observed 9-13 cm (paper)")
-    axes[0].set_ylabel("thickness (cm)")
-    axes[0].legend(fontsize=8, loc="best")
-    axes[1].plot(hours, ds["concentration"], color="C2")
-    axes[1].set_ylabel("concentration")
-    axes[1].set_ylim(-0.02, 1.05)
-    axes[2].plot(hours, ds["ice_speed"], color="C3", label="ice speed")
-    axes[2].plot(hours, np.hypot(ds["u_ocean"], ds["v_ocean"]), color="C0", lw=0.8,
-                 label="current speed")
-    per = dominant_period(hours * 3600.0, ds["u_ice"].values, ds["v_ice"].values)
-    if np.isfinite(per):
-        axes[2].set_title(f"dominant period of the ice velocity: {per / 3600:.1f} h",
-                          fontsize=9)
-    axes[2].set_ylabel("speed (m/s)")
-    axes[2].legend(fontsize=8, loc="best")
-    axes[3].plot(hours, ds["ssh"], color="C4")
-    axes[3].set_ylabel("sea level (m)")
-    return save_time_figure(fig, axes, title, path)

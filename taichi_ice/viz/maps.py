@@ -1,5 +1,15 @@
 """What every map of a fields dataset shares (matplotlib's Agg backend).
 
+The map frame of each kind of domain (:func:`map_frame`): a basin in km; a lonlat
+domain (Bohai) in degrees with degree labels (``120°E``, ``39°N``) and its aspect at the
+middle latitude; the Arctic in its EPSG:3413 plane drawn as a polar stereographic map
+(no axis ticks: a latitude/longitude graticule every 10 degrees of latitude and 30 of
+longitude, labelled).  Lonlat and Arctic maps get a coastline.  The coastline is the 0.5
+contour of the GLOBE 1 km land mask of ``global-land-mask`` (a dependency already, the same
+data the model's land comes from, so the coastline and the land cells agree), sampled over
+the map at ``COAST_SAMPLES`` points on the longer side: no download at run time (cartopy's
+Natural Earth files would need the network) and no new dependency.
+
 :func:`seconds` (output times since the run start), :func:`map_axes` (coordinates, axis
 labels and aspect: km, or degrees with the aspect of the middle latitude),
 :func:`land_overlay` (land cells in the one land colour of :data:`taichi_ice.viz.splat.LAND`)
@@ -18,7 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .splat import LAND  # noqa: E402  (one land colour for maps and splats)
+from .style import COAST, LAND  # noqa: E402  (one land colour for maps and splats)
 
 
 def seconds(ds) -> np.ndarray:
@@ -56,3 +66,129 @@ def save_map(fig, ax, path: Path, xlabel: str, ylabel: str, aspect) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+COAST_SAMPLES = 1200        # land-mask samples on the map's longer side for the coastline
+LAT_STEP, LON_STEP = 10.0, 30.0
+
+
+def _domain(cfg: dict):
+    """The Domain class (its ``geographic`` and ``lonlat_maps`` say which map it draws:
+    a plane, degrees, or the polar stereographic plane)."""
+    from ..domain.base import domain_class
+    return domain_class(cfg)
+
+
+def plane_extent(cfg: dict, unit: float = 1000.0) -> tuple:
+    """(x0, x1, y0, y1) of the domain in the fields' coordinates (km; degrees on a lonlat
+    domain)."""
+    d = cfg["domain"]
+    if _domain(cfg).lonlat_maps:
+        return d["lon_min"], d["lon_max"], d["lat_min"], d["lat_max"]
+    from ..config import origin
+    x0, y0 = origin(cfg)
+    return ((x0) / unit, (x0 + d["length_x"]) / unit, y0 / unit,
+            (y0 + d["length_y"]) / unit)
+
+
+def _degrees(v: float, pos: str, neg: str) -> str:
+    v = round(float(v), 6)
+    hemi = pos if v > 0 else neg if v < 0 else ""
+    txt = f"{abs(v):g}"
+    return f"{txt}\N{DEGREE SIGN}{hemi}"
+
+
+def coastline(ax, cfg: dict, extent: tuple | None = None, samples: int = COAST_SAMPLES):
+    """The coastline of a geographic map (lonlat or Arctic) as a contour of the land mask;
+    returns the contour set (gid ``coastline``), or None on a basin."""
+    dom = _domain(cfg)
+    if not dom.geographic:
+        return None
+    x0, x1, y0, y1 = extent or plane_extent(cfg)
+    n = max(8, int(samples))
+    aspect = (y1 - y0) / max(x1 - x0, 1e-12)
+    nx, ny = (n, max(8, int(n * aspect))) if aspect <= 1 else (max(8, int(n / aspect)), n)
+    xs, ys = np.linspace(x0, x1, nx), np.linspace(y0, y1, ny)
+    X, Y = np.meshgrid(xs, ys)
+    from ..domain.arctic import fast_lonlat, globe_land
+    if dom.lonlat_maps:
+        lon, lat = (X + 180.0) % 360.0 - 180.0, Y
+    else:                                       # the EPSG:3413 plane, km
+        lon, lat = fast_lonlat(X * 1000.0, Y * 1000.0)
+    land = globe_land(lon, lat).astype(float)
+    if land.min() == land.max():
+        return None
+    cs = ax.contour(xs, ys, land, levels=[0.5], colors=COAST, linewidths=0.7, zorder=4)
+    cs.set_gid("coastline")
+    return cs
+
+
+def graticule(ax, cfg: dict, extent: tuple | None = None):
+    """Latitude and longitude lines of an Arctic map (every ``LAT_STEP`` and ``LON_STEP``
+    degrees, labelled where they fall inside the frame); returns the lines (each with gid
+    ``graticule``)."""
+    from ..domain.arctic import project
+    x0, x1, y0, y1 = extent or plane_extent(cfg)
+    lines = []
+    inside = lambda X, Y: (X > x0) & (X < x1) & (Y > y0) & (Y < y1)   # noqa: E731
+    lon = np.linspace(-180.0, 180.0, 721)
+    for lat in np.arange(40.0, 90.0, LAT_STEP):
+        X, Y = (np.asarray(a) / 1000.0 for a in project(lon, np.full_like(lon, lat)))
+        if not inside(X, Y).any():
+            continue
+        (ln,) = ax.plot(X, Y, color="0.35", lw=0.5, ls=":", zorder=5)
+        ln.set_gid("graticule")
+        lines.append(ln)
+        k = np.flatnonzero(inside(X, Y))
+        k = k[np.argmin(np.abs(lon[k] - 135.0))]          # labels along 135 E
+        ax.text(X[k], Y[k], _degrees(lat, "N", "S"), fontsize=7, color="0.25",
+                ha="center", va="center", zorder=6, clip_on=True)
+    lat = np.linspace(40.0, 90.0, 201)
+    for lo in np.arange(-180.0, 180.0, LON_STEP):
+        X, Y = (np.asarray(a) / 1000.0 for a in project(np.full_like(lat, lo), lat))
+        if not inside(X, Y).any():
+            continue
+        (ln,) = ax.plot(X, Y, color="0.35", lw=0.5, ls=":", zorder=5)
+        ln.set_gid("graticule")
+        lines.append(ln)
+        k = np.flatnonzero(inside(X, Y))
+        k = k[np.argmin(np.abs(lat[k] - 62.0))]
+        ax.text(X[k], Y[k], _degrees(lo, "E", "W") if abs(lo) != 180 else "180\N{DEGREE SIGN}",
+                fontsize=7, color="0.25", ha="center", va="center", zorder=6, clip_on=True)
+    return lines
+
+
+def map_frame(ax, cfg: dict, extent: tuple | None = None, coast: bool = True) -> dict:
+    """Frame a map of the domain: extent, aspect, axis labels and ticks of its kind,
+    coastline and graticule; returns what it drew (``coastline``, ``graticule``)."""
+    dom = _domain(cfg)
+    x0, x1, y0, y1 = extent or plane_extent(cfg)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    drawn = {"coastline": None, "graticule": []}
+    from matplotlib import ticker
+    if dom.lonlat_maps:
+        lat0 = 0.5 * (y0 + y1)
+        ax.set_aspect(1.0 / math.cos(math.radians(lat0)))
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+        ax.yaxis.set_major_locator(ticker.MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+        ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, p: _degrees(v, "E", "W")))
+        ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, p: _degrees(v, "N", "S")))
+        ax.set_xlabel("longitude")
+        ax.set_ylabel("latitude")
+        ax.grid(color="0.5", lw=0.3, ls=":", alpha=0.8)
+    elif dom.geographic:                        # the Arctic's polar stereographic plane
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_xlabel("polar stereographic (EPSG:3413), 70\N{DEGREE SIGN}N true scale")
+        drawn["graticule"] = graticule(ax, cfg, (x0, x1, y0, y1))
+    else:
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (km)")
+        ax.set_ylabel("y (km)")
+    if coast:
+        drawn["coastline"] = coastline(ax, cfg, (x0, x1, y0, y1))
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    return drawn

@@ -1,15 +1,19 @@
-"""Pictures without a display (matplotlib's Agg backend).
+"""Pictures without a display (matplotlib's Agg backend), in the style of
+:mod:`taichi_ice.viz.style`.
 
-``thickness_NNNN.png``: the mean-thickness map with velocity arrows at each output time
-(Fig. 3 of the paper); ``profile.png``: for a ridging case (drag along x, no Coriolis),
-the width-averaged thickness at several times against the analytic ridge of Eq. (21)
-(Fig. 2); ``shear.png``: the maximum shear strain rate at the last output time, on a
-log scale (linear kinematic features).  With particle data (in memory or
-``particles.nc``): ``particles_thickness.png`` and ``particles_concentration.png``, splatted in Taichi (:mod:`taichi_ice.viz.splat`) at exactly
-the image's pixel size, and ``particles_*_figure.png``, the same picture on axes in km with
-a colour bar.  ``series_<name>.png`` and ``loads_<name>.png``: the point series and the
-structure loads (:mod:`taichi_ice.output.points`, :mod:`taichi_ice.output.loads`).  The axes, the land and the writing that every map shares are in
-:mod:`taichi_ice.viz.maps`; the tide and lonlat figures in :mod:`taichi_ice.viz.tide_figures`.
+``thickness_NNNN.png``: the mean-thickness map with ice velocity arrows and a quiver key at
+each output time (Fig. 3 of the paper); ``profile.png``: for a ridging case (drag along x,
+no Coriolis), the width-averaged thickness at several times against the analytic ridge
+of Eq. (21) (Fig. 2); ``shear.png``: the maximum shear strain rate at the last output
+time, on a log scale (linear kinematic features).  With particle data (in memory or
+``particles.nc``): ``particles_thickness.png`` and ``particles_concentration.png``, the
+SPH picture of the particles (:mod:`taichi_ice.viz.sph`: each particle's own Gaussian
+kernel and smoothing length, normalised) at exactly the image's pixel size, and
+``particles_*_figure.png``, the same picture on the domain's map with a colour bar.
+``series_<name>.png`` and ``loads_<name>.png``: the point series and the structure loads
+(:mod:`taichi_ice.viz.series`).  The map frames (coastline, graticule, degrees) are in
+:mod:`taichi_ice.viz.maps`; the tide and lonlat figures in
+:mod:`taichi_ice.viz.tide_figures`.
 """
 from __future__ import annotations
 
@@ -24,7 +28,10 @@ import numpy as np  # noqa: E402
 
 from ..core.analytic import ridge_profile  # noqa: E402
 from ..domain.base import domain_class  # noqa: E402
-from .maps import land_overlay, map_axes, save_map, seconds  # noqa: E402
+from .maps import land_overlay, map_frame, plane_extent, seconds  # noqa: E402
+from .style import (DEFAULT, LAND, WATER, FigureOptions, RunStyle, colorbar,  # noqa: E402
+                    field_norm, figure, ice_quiver, save,
+                    surface_legend)
 
 
 def is_ridging_case(cfg: dict) -> bool:
@@ -37,50 +44,71 @@ def is_ridging_case(cfg: dict) -> bool:
             and (cfg["wind"]["speed"] > 0.0 or cfg["current"]["speed"] > 0.0))
 
 
-def thickness_map(ds, index: int, path: Path, title: str = "") -> None:
-    x, y, xlabel, ylabel, aspect = map_axes(ds)
-    h = ds["thickness"].isel(time=index).values
-    u, v = ds["u"].isel(time=index).values, ds["v"].isel(time=index).values
-    conc = ds["concentration"].isel(time=index).values
-    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
-    ax.set_facecolor("0.85")                                # open water
-    vmax = max(float(np.nanmax(ds["thickness"].values)), 1e-6)
-    ice = conc > 1e-3
-    pc = ax.pcolormesh(x, y, np.where(ice, h, np.nan), shading="nearest", cmap="viridis",
-                       vmin=0.0, vmax=vmax)
+def _ice(ds, index: int) -> np.ndarray:
+    return np.nan_to_num(ds["concentration"].isel(time=index).values) > 1e-3
+
+
+def field_map(ds, index: int, path: Path, style: RunStyle, field: str = "thickness",
+              vrange=None) -> Path:
+    """One field of one output as a map in the run's style: the field where there is ice
+    (open water and land as legend patches), ice velocity arrows with a quiver key where
+    there is ice, the frame of the domain (coastline, graticule or degrees); ``vrange``:
+    the colour range (default: the field's over the whole run, so frames compare)."""
+    fig, ax = figure(style.opts)
+    x, y = map_coords(ds)
+    factor, _ = style.units(field)
+    ice = _ice(ds, index)
+    if field == "speed":
+        val = np.hypot(ds["u"].isel(time=index).values, ds["v"].isel(time=index).values)
+        whole = val
+    else:
+        val = ds[field].isel(time=index).values
+        whole = ds[field].values
+    val = np.where(ice, np.asarray(val, float) * factor, np.nan)
+    cmap, norm = field_norm(field, np.asarray(whole, float) * factor,
+                            *(vrange if vrange is not None else (None, None)))
+    ax.set_facecolor(WATER)
+    pc = ax.pcolormesh(x, y, val, shading="nearest", cmap=cmap, norm=norm)
+    has_land = "land_mask" in ds and int(ds["land_mask"].max()) > 0
     land_overlay(ax, ds, x, y)
-    fig.colorbar(pc, ax=ax, label="mean ice thickness (m); grey: open water, tan: land")
-    step = max(1, int(round(max(len(x), len(y)) / 25)))
-    sl = (slice(None, None, step), slice(None, None, step))
-    speed = np.where(ice, np.hypot(u, v), 0.0)
-    if np.nanmax(speed) > 0:
-        ax.quiver(x[::step], y[::step], np.ma.masked_where(~ice, u)[sl],
-                  np.ma.masked_where(~ice, v)[sl],
-                  color="white", scale_units="width", width=0.003,
-                  scale=max(float(np.nanmax(speed)) * 20, 1e-9))
-    t = float(seconds(ds)[index])
-    ax.set_title(f"{title}  t = {t / 3600:.2f} h  (max |v| {np.nanmax(speed):.3f} m/s)")
-    save_map(fig, ax, path, xlabel, ylabel, aspect)
+    if field in ("thickness", "concentration", "ice_thickness", "speed") and have(ds, "u", "v"):
+        ice_quiver(ax, x, y, ds["u"].isel(time=index).values, ds["v"].isel(time=index).values,
+                   ice)
+    map_frame(ax, style.cfg)
+    colorbar(fig, pc, ax, style.label(field))
+    surface_legend(ax, water=True, land=has_land)
+    ax.set_title(style.title(None, float(seconds(ds)[index])), fontsize=10)
+    fig.tight_layout()
+    return save(fig, path, style.opts)
 
 
-def shear_map(ds, index: int, path: Path, title: str = "") -> Path:
+def thickness_map(ds, index: int, path: Path, title: str = "", style: RunStyle | None = None):
+    """The mean-thickness map of one output (Fig. 3 of the paper)."""
+    return field_map(ds, index, path, style or _style_of(ds, title))
+
+
+def shear_map(ds, index: int, path: Path, title: str = "", style: RunStyle | None = None):
     """The maximum shear strain rate (1/s) on a logarithmic scale, where linear kinematic
     features show first; cells without ice are open water."""
-    x, y, xlabel, ylabel, aspect = map_axes(ds)
-    shear = ds["shear"].isel(time=index).values
-    ice = ds["concentration"].isel(time=index).values > 1e-3
-    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
-    ax.set_facecolor("0.85")
-    vals = np.where(ice & (shear > 0), shear, np.nan)
-    top = float(np.nanmax(vals)) if np.isfinite(vals).any() else 1e-6
-    norm = matplotlib.colors.LogNorm(vmin=top * 1e-3, vmax=top)
-    pc = ax.pcolormesh(x, y, np.clip(vals, top * 1e-3, None), shading="nearest",
-                       cmap="magma", norm=norm)
-    land_overlay(ax, ds, x, y)
-    fig.colorbar(pc, ax=ax, label="maximum shear strain rate (1/s); grey: open water")
-    t = float(seconds(ds)[index])
-    ax.set_title(f"{title}  shear, t = {t / 3600:.2f} h")
-    return save_map(fig, ax, path, xlabel, ylabel, aspect)
+    return field_map(ds, index, path, style or _style_of(ds, title), "shear")
+
+
+def _style_of(ds, name: str) -> RunStyle:
+    """A style for a dataset drawn without its case (its configuration attribute)."""
+    from ..config import load_case, tomllib
+    cfg = load_case(tomllib.loads(ds.attrs["configuration"]), check_files=False)
+    return RunStyle(cfg, ds)
+
+
+def map_coords(ds):
+    """The map's 1-d axes: km (the Arctic's EPSG:3413 plane or a basin) or degrees."""
+    if "lon" in ds.dims:
+        return ds["lon"].values, ds["lat"].values
+    return ds["x"].values / 1000.0, ds["y"].values / 1000.0
+
+
+def have(ds, *names) -> bool:
+    return all(k in ds for k in names)
 
 
 def ridge_figure(ds, cfg: dict, path: Path) -> dict:
@@ -131,14 +159,18 @@ def ridge_metrics(ds, cfg: dict, index: int = -1) -> dict:
 
 
 PARTICLE_FIELDS = ("x", "y", "mass", "density", "ice_thickness", "concentration")
+# picture -> the particle values it shows
+PARTICLE_QUANTITIES = ("thickness", "concentration")
 
 
 def load_particles(path: Path) -> dict:
-    """The splat inputs from a ``particles.nc``; OSError / KeyError / ValueError if the
-    file is unreadable or lacks a variable."""
+    """The splat inputs from a ``particles.nc`` (and the smoothing length where the file
+    has it); OSError / KeyError / ValueError if the file is unreadable or lacks a
+    variable."""
     import xarray as xr
     with xr.open_dataset(path) as pds:
-        data = {k: np.asarray(pds[k].values).reshape(-1) for k in PARTICLE_FIELDS}
+        names = PARTICLE_FIELDS + (("smoothing_length",) if "smoothing_length" in pds else ())
+        data = {k: np.asarray(pds[k].values).reshape(-1) for k in names}
     n = {k: v.size for k, v in data.items()}
     if len(set(n.values())) > 1:
         raise ValueError(f"particle variables differ in length: {n}")
@@ -155,74 +187,134 @@ def land_mask_of(ds):
     return np.asarray(lm.values).T             # dims (y, x) or (lat, lon)
 
 
-def particle_pictures(particles: dict, cfg: dict, out: Path, land_mask=None,
-                      long_side: int = 1000) -> list[Path]:
-    """``particles_<q>.png`` (the splat, row 0 north) and ``particles_<q>_figure.png`` for
-    thickness and concentration."""
-    from .. import backend
-    backend.require()                          # the caller chose the backend
-    from .splat import QUANTITIES, save_figure, save_png, splatter
+def particle_values(particles: dict) -> dict:
+    """The per-particle values of the particle pictures: mean thickness N h_i and
+    concentration N."""
+    n = np.asarray(particles["concentration"], float)
+    return {"thickness": n * np.asarray(particles["ice_thickness"], float),
+            "concentration": n}
+
+
+def sph_arrays(particles: dict, cfg: dict, width: int, height: int,
+               use_taichi: bool = True) -> dict:
+    """The SPH picture arrays (:func:`taichi_ice.viz.sph.particle_sums`) of a run's
+    particles over its domain."""
     from ..config import origin
+    from .sph import particle_sums
+    return particle_sums(particles, cfg["domain"]["length_x"], cfg["domain"]["length_y"],
+                         width, height, particle_values(particles), origin=origin(cfg),
+                         use_taichi=use_taichi)
+
+
+def compose(value, coverage, cmap, norm, land=None) -> np.ndarray:
+    """``(height, width, 3)`` uint8: the field's colour blended with open water by the
+    coverage ``min(C / FULL_COVER, 1)`` (:mod:`taichi_ice.viz.sph`), land pixels
+    (``land``: bool (height, width)) in the land colour."""
+    from .sph import FULL_COVER
+    rgba = cmap(norm(np.nan_to_num(np.asarray(value, float))))[..., :3]
+    alpha = np.clip(np.nan_to_num(coverage) / FULL_COVER, 0.0, 1.0)[..., None]
+    rgb = alpha * rgba + (1.0 - alpha) * np.asarray(WATER)
+    if land is not None:
+        rgb[land] = LAND
+    return np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
+
+
+def land_pixels(land_mask, width: int, height: int):
+    """The model's land mask (nx, ny), 1 = land, on the picture's pixels (row 0 north)."""
+    if land_mask is None or not np.any(np.asarray(land_mask) > 0.5):
+        return None
+    lm = np.asarray(land_mask) > 0.5
+    ci = np.minimum(((np.arange(width) + 0.5) * lm.shape[0] / width).astype(int),
+                    lm.shape[0] - 1)
+    cj = np.minimum(((np.arange(height) + 0.5) * lm.shape[1] / height).astype(int),
+                    lm.shape[1] - 1)
+    return lm[np.ix_(ci, cj)].T[::-1]
+
+
+def particle_pictures(particles: dict, cfg: dict, out: Path, land_mask=None,
+                      long_side: int = 1000, style: RunStyle | None = None,
+                      use_taichi: bool = True) -> list[Path]:
+    """``particles_<q>.png`` (the SPH picture at exactly its pixel size, row 0 north) and
+    ``particles_<q>_figure.<fmt>`` (the same on the domain's map, with colour bar, legend
+    and title) for mean thickness and concentration."""
+    from .. import backend
+    from .splat import image_size, save_png
+    if use_taichi:
+        backend.require()                      # the caller chose the backend
+    style = style or RunStyle(cfg)
     lx, ly = cfg["domain"]["length_x"], cfg["domain"]["length_y"]
-    x0, y0 = origin(cfg)                       # files hold projected positions
-    sp = splatter(lx, ly, long_side=long_side, land_mask=land_mask)
-    sp.add(np.asarray(particles["x"]) - x0, np.asarray(particles["y"]) - y0,
-           *(particles[k] for k in PARTICLE_FIELDS[2:]))
+    w, h = image_size(lx, ly, long_side)
+    arr = sph_arrays(particles, cfg, w, h, use_taichi)
+    land = land_pixels(land_mask, w, h)
+    n = np.asarray(particles["x"]).size
     paths = []
-    for q, (_, label) in QUANTITIES.items():
-        rgb, vmin, vmax = sp.rgb(q)
-        paths.append(save_png(rgb, out / f"particles_{q}.png", vmin, vmax, label))
-        n = np.asarray(particles["x"]).size
-        paths.append(save_figure(rgb, out / f"particles_{q}_figure.png", lx, ly, vmin, vmax,
-                                 label, title=f"{cfg['case']['name']}: {n} particles"))
+    for q in PARTICLE_QUANTITIES:
+        factor, _ = style.units(q)
+        val = arr[q] * factor
+        cmap, norm = field_norm(q, val[arr["coverage"] > 0.5] if (arr["coverage"] > 0.5).any()
+                                else [0.0])
+        rgb = compose(val, arr["coverage"], cmap, norm, land)
+        paths.append(save_png(rgb, out / f"particles_{q}.png", norm.vmin, norm.vmax,
+                              style.label(q)))
+        fig, ax = figure(style.opts)
+        extent = plane_extent(cfg)
+        ax.imshow(rgb, extent=extent, origin="upper", interpolation="antialiased")
+        map_frame(ax, cfg, extent)
+        sm = matplotlib.cm.ScalarMappable(norm, cmap)
+        colorbar(fig, sm, ax, style.label(q))
+        surface_legend(ax, water=True, land=land is not None)
+        ax.set_title(style.title(None, None, f"SPH picture of {n} particles (end of run)"),
+                     fontsize=10)
+        fig.tight_layout()
+        paths.append(save(fig, out / f"particles_{q}_figure.png", style.opts))
     return paths
 
 
-def render_run(ds, cfg: dict, out: Path, particles: dict | None = None) -> list[Path]:
+def render_run(ds, cfg: dict, out: Path, particles: dict | None = None,
+               opts: FigureOptions = DEFAULT) -> list[Path]:
     """All pictures of a run into ``out``; returns their paths.  ``particles``: dict of
-    numpy arrays (x, y, mass, density, ice_thickness, concentration); None reads
-    ``out/particles.nc`` where it exists (no particle pictures otherwise)."""
+    numpy arrays (x, y, mass, density, ice_thickness, concentration, smoothing_length);
+    None reads ``out/particles.nc`` where it exists (no particle pictures otherwise)."""
     out = Path(out)
     for old in out.glob("thickness_*.png"):         # no stale frames from an earlier run
         old.unlink()
     paths = []
+    style = RunStyle(cfg, ds, opts)
     name = cfg["case"]["name"]
     dom = domain_class(cfg)                          # which maps the domain draws
 
-    def have(*names):                                # output.fields may leave some out
-        return all(k in ds for k in names)
-    if have("thickness", "u", "v", "concentration") and dom.plane_maps:
+    if have(ds, "thickness", "u", "v", "concentration") and dom.plane_maps:
+        top = float(np.nanmax(ds["thickness"].values)) * style.thickness_scale
         for k in range(ds.sizes["time"]):
-            p = out / f"thickness_{k:04d}.png"
-            thickness_map(ds, k, p, title=name)
-            paths.append(p)
-    if have("shear", "concentration"):
-        paths.append(shear_map(ds, ds.sizes["time"] - 1, out / "shear.png", title=name))
-    if have("ssh", "u_ocean", "v_ocean"):
+            paths.append(field_map(ds, k, out / f"thickness_{k:04d}.png", style,
+                                   vrange=(0.0, max(top, 1e-6))))
+    if have(ds, "shear", "concentration"):
+        paths.append(field_map(ds, ds.sizes["time"] - 1, out / "shear.png", style, "shear"))
+    if have(ds, "ssh", "u_ocean", "v_ocean"):
         from .tide_figures import tide_pictures
-        paths += tide_pictures(ds, cfg, out)
-    if have("thickness", "concentration") and dom.lonlat_maps:
+        paths += tide_pictures(ds, cfg, out, style)
+    if have(ds, "thickness", "concentration") and dom.lonlat_maps:
         from .tide_figures import lonlat_ice_pictures
-        paths += lonlat_ice_pictures(ds, cfg, out)
+        paths += lonlat_ice_pictures(ds, cfg, out, style)
     if "thickness" in ds and is_ridging_case(cfg):
         p = out / "profile.png"
         ridge_figure(ds, cfg, p)
         paths.append(p)
+    from .series import loads_figure, series_figure
     for spath in sorted(out.glob("series_*.nc")):
         import xarray as xr
-        from ..output.points import series_figure
         with xr.open_dataset(spath) as sds:
             paths.append(series_figure(sds.load(), spath.with_suffix(".png"),
-                                       f"{name}: {sds.attrs.get('station_name', spath.stem)}"))
+                                       f"{name}: {sds.attrs.get('station_name', spath.stem)}",
+                                       style))
     for lpath in sorted(out.glob("loads_*.nc")):
         import xarray as xr
-        from ..output.loads import loads_figure
         with xr.open_dataset(lpath) as lds:
             paths.append(loads_figure(lds.load(), lpath.with_suffix(".png"),
                                       f"{name}: ice load on "
-                                      f"{lds.attrs.get('station_name', lpath.stem)}"))
+                                      f"{lds.attrs.get('station_name', lpath.stem)}", style))
     if particles is None and (out / "particles.nc").is_file():
         particles = load_particles(out / "particles.nc")
     if particles is not None:
-        paths += particle_pictures(particles, cfg, out, land_mask_of(ds))
+        paths += particle_pictures(particles, cfg, out, land_mask_of(ds), style=style)
     return paths

@@ -42,8 +42,7 @@ from taichi.lang import impl, util  # noqa: E402
 FIELDS = ("x", "y", "mass", "density", "ice_thickness", "concentration")
 QUANTITIES = {"thickness": (0, "mean ice thickness N h_i (m)"),
               "concentration": (1, "ice concentration N")}
-WATER = (0.85, 0.85, 0.85)          # open water, as in the grid maps of render.py
-LAND = (0.55, 0.45, 0.33)
+from .style import LAND, WATER  # noqa: E402  (one palette)
 MAX_FOOTPRINT = 32.0                # px, the largest footprint side of one particle
 CHUNK = 1 << 22
 

@@ -74,29 +74,50 @@ def _land(ax, ds, x, y):
         ax.contour(x, y, ds["land_mask"].values, levels=[0.5], colors="k", linewidths=0.6)
 
 
-def sea_level_map(ds, path: Path, title: str = "") -> Path:
+def sea_level_map(ds, path: Path, title: str = "", style=None) -> Path:
+    """The tide model's sea level at the last output (diverging, symmetric about 0) and
+    its current, on the domain's map."""
+    from .style import colorbar, field_norm, figure, save, surface_legend
     x, y, xlabel, ylabel, aspect = map_axes(ds)
     ssh = ds["ssh"].isel(time=-1).values
     u, v = ds["u_ocean"].isel(time=-1).values, ds["v_ocean"].isel(time=-1).values
-    fig, ax = plt.subplots(figsize=(7.0, 4.8), dpi=100)
     water = ds["land_mask"].values == 0 if "land_mask" in ds else np.ones_like(ssh, bool)
-    lim = max(float(np.max(np.abs(ssh[water]))), 1e-6)
-    pc = ax.pcolormesh(x, y, np.where(water, ssh, np.nan), shading="nearest", cmap="RdBu_r",
-                       vmin=-lim, vmax=lim)
+    if style is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.8), dpi=100)
+    else:
+        fig, ax = figure(style.opts)
+    cmap, norm = field_norm("ssh", ssh[water])
+    pc = ax.pcolormesh(x, y, np.where(water, ssh, np.nan), shading="nearest", cmap=cmap,
+                       norm=norm)
     _land(ax, ds, x, y)
     step = max(1, int(round(max(len(x), len(y)) / 30)))
     sl = (slice(None, None, step), slice(None, None, step))
-    ax.quiver(x[::step], y[::step], np.where(water, u, np.nan)[sl],
-              np.where(water, v, np.nan)[sl], scale_units="width", width=0.002,
-              scale=max(float(np.nanmax(np.hypot(u, v))) * 25, 1e-9))
-    fig.colorbar(pc, ax=ax, label="sea level (m)")
-    ax.set_title(f"{title}  t = {seconds(ds)[-1] / 3600:.1f} h")
-    return save_map(fig, ax, path, xlabel, ylabel, aspect)
+    sp = np.where(water, np.hypot(u, v), np.nan)
+    top = float(np.nanmax(sp)) if np.isfinite(sp).any() else 0.0
+    if top > 0:
+        from .style import round_speed
+        q = ax.quiver(x[::step], y[::step], np.where(water, u, np.nan)[sl],
+                      np.where(water, v, np.nan)[sl], scale_units="width", width=0.002,
+                      scale=top * 25)
+        ref = round_speed(top)
+        ax.quiverkey(q, 0.83, 1.02, ref, f"{ref:g} m/s current", labelpos="E",
+                     coordinates="axes", fontproperties={"size": 8})
+    if style is None:
+        fig.colorbar(pc, ax=ax, label="sea level (m)")
+        ax.set_title(f"{title}  t = {seconds(ds)[-1] / 3600:.1f} h")
+        return save_map(fig, ax, path, xlabel, ylabel, aspect)
+    from .maps import map_frame
+    map_frame(ax, style.cfg)
+    colorbar(fig, pc, ax, "sea-surface elevation of the tide model (m)")
+    surface_legend(ax, water=False, land="land_mask" in ds and int(ds["land_mask"].max()) > 0)
+    ax.set_title(style.title(None, float(seconds(ds)[-1])), fontsize=10)
+    fig.tight_layout()
+    return save(fig, path, style.opts)
 
 
-def tide_pictures(ds, cfg: dict, out: Path) -> list:
+def tide_pictures(ds, cfg: dict, out: Path, style=None) -> list:
     out = Path(out)
-    paths = [sea_level_map(ds, out / "sea_level_map.png", cfg["case"]["name"])]
+    paths = [sea_level_map(ds, out / "sea_level_map.png", cfg["case"]["name"], style)]
     if is_channel(cfg):
         fit = channel_fit(ds, cfg)
         if fit is not None:
@@ -113,7 +134,7 @@ def panel_times(ds, n: int = 4) -> list:
 
 def _ice_box(ds, x, y, margin=3):
     """Index ranges around where there is ice at any output, for a close-up."""
-    ice = (ds["concentration"].values > 1e-3).any(axis=0)
+    ice = (np.nan_to_num(ds["concentration"].values) > 1e-3).any(axis=0)
     if not ice.any():
         return slice(None), slice(None)
     jj, ii = np.nonzero(ice)
@@ -121,43 +142,43 @@ def _ice_box(ds, x, y, margin=3):
             slice(max(jj.min() - margin, 0), jj.max() + margin + 1))
 
 
-def lonlat_ice_pictures(ds, cfg: dict, out: Path) -> list:
+def lonlat_ice_pictures(ds, cfg: dict, out: Path, style=None) -> list:
+    """Four maps (spread over the run) of the mean thickness and of the concentration in a
+    close-up of where the ice is, in degrees with the coastline; cells shaded as they are
+    (no contours hugging the coast), the run's thickness unit and times."""
+    from .maps import map_frame
+    from .style import RunStyle, colorbar, field_norm, figure, save, surface_legend
+    style = style or RunStyle(cfg, ds)
     out = Path(out)
     x, y, xlabel, ylabel, aspect = map_axes(ds)
     si, sj = _ice_box(ds, x, y)
     xs, ys = x[si], y[sj]
     sub = ds.isel({ds["thickness"].dims[2]: si, ds["thickness"].dims[1]: sj})
+    dlon = float(xs[1] - xs[0]) if len(xs) > 1 else 0.1
+    dlat = float(ys[1] - ys[0]) if len(ys) > 1 else 0.1
+    extent = (xs[0] - dlon / 2, xs[-1] + dlon / 2, ys[0] - dlat / 2, ys[-1] + dlat / 2)
     idx = panel_times(ds)
     t = seconds(ds)
+    has_land = "land_mask" in sub and int(sub["land_mask"].max()) > 0
     paths = []
-    for var, label, fname, levels, cmap in (
-            ("thickness", "mean ice thickness (cm)", "ice_thickness_maps.png",
-             None, "viridis"),
-            ("concentration", "ice concentration", "ice_concentration_maps.png",
-             np.linspace(0.0, 1.0, 11), "Blues_r")):
-        scale = 100.0 if var == "thickness" else 1.0
-        data = sub[var].values * scale
-        if levels is None:
-            top = max(float(np.nanmax(data)), 1e-3)
-            levels = np.linspace(0.0, top, 11)
-        fig, axes = plt.subplots(2, 2, figsize=(9.0, 7.0), dpi=100, sharex=True, sharey=True,
-                                 layout="constrained")
+    for var, fname in (("thickness", "ice_thickness_maps.png"),
+                       ("concentration", "ice_concentration_maps.png")):
+        factor, _ = style.units(var)
+        data = np.asarray(sub[var].values, float) * factor
+        cmap, norm = field_norm(var, data)
+        fig, axes = figure(style.opts, 2, 2, size=(9.0, 7.0), sharex=True, sharey=True,
+                           layout="constrained")
         for ax, k in zip(axes.ravel(), idx):
-            f = np.where(sub["concentration"].values[k] > 1e-3, data[k], np.nan)
-            ax.set_facecolor("0.92")
-            cs = ax.contourf(xs, ys, f, levels=levels, cmap=cmap, extend="max")
-            ax.contour(xs, ys, np.nan_to_num(f), levels=levels[1::2], colors="k",
-                       linewidths=0.4)
-            _land(ax, sub, xs, ys)
-            ax.set_title(f"t = {t[k] / 3600:.0f} h")
-            ax.set_aspect(aspect)
-        for ax in axes[-1]:
-            ax.set_xlabel(xlabel)
-        for ax in axes[:, 0]:
-            ax.set_ylabel(ylabel)
-        fig.colorbar(cs, ax=axes, label=label, shrink=0.8)
-        fig.suptitle(f"{cfg['case']['name']}: {label}")
-        fig.savefig(out / fname)
-        plt.close(fig)
-        paths.append(out / fname)
+            ice = np.nan_to_num(sub["concentration"].values[k]) > 1e-3
+            ax.set_facecolor("0.85")
+            pc = ax.pcolormesh(xs, ys, np.where(ice, data[k], np.nan), shading="nearest",
+                               cmap=cmap, norm=norm)
+            land_overlay(ax, sub, xs, ys)
+            map_frame(ax, cfg, extent)
+            ax.set_title(style.when(float(t[k])), fontsize=9)
+            ax.label_outer()
+        surface_legend(axes[0, 0], water=True, land=has_land)
+        colorbar(fig, pc, axes, style.label(var), shrink=0.8)
+        fig.suptitle(f"{style.name}: {style.label(var)}")
+        paths.append(save(fig, out / fname, style.opts))
     return paths

@@ -202,7 +202,7 @@ def test_a_resumed_run_writes_the_same_loads(runs, tmp_path):
 
 @slow
 def test_render_draws_the_load_series(runs, tmp_path):
-    from taichi_ice.output.loads import loads_figure
+    from taichi_ice.viz.series import loads_figure
     d, _ = runs
     with xr.open_dataset(d / "full" / "loads_pile.nc") as ds:
         p = loads_figure(ds.load(), tmp_path / "loads_pile.png", "pile")
