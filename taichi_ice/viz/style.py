@@ -178,10 +178,9 @@ def ice_quiver(ax, x, y, u, v, ice, stride: int | None = None, color="white",
     if not ok.any() or not np.nanmax(np.where(ok, speed, 0.0)) > 0:
         return None
     top = float(np.max(speed[ok]))
-    q = ax.quiver(np.asarray(x)[::stride], np.asarray(y)[::stride],
-                  np.ma.masked_where(~ok, uu), np.ma.masked_where(~ok, vv), color=color,
-                  scale_units="width", width=0.003, scale=top * 20, edgecolor="k",
-                  linewidth=0.3)
+    X, Y = np.meshgrid(np.asarray(x)[::stride], np.asarray(y)[::stride])
+    q = ax.quiver(X[ok], Y[ok], uu[ok], vv[ok], color=color, scale_units="width",
+                  width=0.003, scale=top * 20, edgecolor="k", linewidth=0.3)
     ref = round_speed(top)
     ax.quiverkey(q, 0.83, 1.02, ref, f"{ref:g} m/s", labelpos="E", coordinates="axes",
                  color=key_color, fontproperties={"size": 8})
