@@ -97,6 +97,21 @@ def _parser() -> argparse.ArgumentParser:
     ren.add_argument("run_dir", help="run directory holding fields.nc")
     ren.add_argument("--arch", default="cpu", choices=ARCHS,
                      help="Taichi backend of the particle splats")
+    ren.add_argument("--movie", action="store_true",
+                     help="a movie of --field over every record: MP4 through ffmpeg when it "
+                          "is on the PATH, else an animated GIF through Pillow")
+    ren.add_argument("--sheet", action="store_true",
+                     help="a contact sheet: every record of --field on one page")
+    ren.add_argument("--field", default="thickness",
+                     help="field of --movie and --sheet (default thickness; any field of "
+                          "fields.nc, or speed)")
+    ren.add_argument("--fps", type=float, default=4.0, help="movie frames per second (4)")
+    ren.add_argument("--dpi", type=int, default=100, help="pictures' dots per inch (100)")
+    ren.add_argument("--size", default="6.4x5.4", metavar="WxH",
+                     help="pictures' size in inches (default 6.4x5.4)")
+    ren.add_argument("--format", default="png", choices=("png", "pdf", "svg"),
+                     help="file format of the still pictures (png)")
+    ren.add_argument("--quiet", action="store_true", help="no progress bar")
     keys = sub.add_parser("keys", help="print every case key: unit, default, allowed values")
     keys.add_argument("--markdown", action="store_true",
                       help="as Markdown tables (the text of docs/case-keys.md)")
@@ -244,6 +259,22 @@ def _cmd_ensemble(args) -> int:
     return EXIT_RUNTIME if res.failed else 0
 
 
+def _render_options(args):
+    """The pictures' FigureOptions from --size, --dpi and --format, or an error line."""
+    from ..viz.style import FigureOptions
+    try:
+        w, h = (float(v) for v in args.size.lower().split("x"))
+        if not (0.5 <= w <= 100 and 0.5 <= h <= 100):
+            raise ValueError
+    except ValueError:
+        return None, f"--size {args.size}: allowed: WxH in inches, each 0.5 to 100"
+    if not 10 <= args.dpi <= 2000:
+        return None, f"--dpi {args.dpi}: allowed: 10 to 2000"
+    if not 0.1 <= args.fps <= 120:
+        return None, f"--fps {args.fps:g}: allowed: 0.1 to 120"
+    return FigureOptions(size=(w, h), dpi=args.dpi, fmt=args.format), None
+
+
 def _cmd_render(args) -> int:
     from ..config import tomllib
     from ..viz.render import load_particles, render_run
@@ -253,6 +284,11 @@ def _cmd_render(args) -> int:
     if not paths:
         return _fail(f"{path}: not found, nor record files in records/; allowed: a run "
                      "directory written by taichi-ice run")
+    opts, err = _render_options(args)
+    if err:
+        return _fail(err)
+    if args.movie or args.sheet:
+        return _render_frames(args, path, opts)
     try:
         with open_fields(Path(args.run_dir), decode_times=False) as ds:
             ds = ds.load()
@@ -272,8 +308,31 @@ def _cmd_render(args) -> int:
             msg = " ".join(str(exc).split())[:300]
             return _fail(f"{ppath}: unreadable; expected a particles.nc written by "
                          f"taichi-ice run ({type(exc).__name__}: {msg})")
-    for p in render_run(ds, cfg, Path(args.run_dir), particles):
+    for p in render_run(ds, cfg, Path(args.run_dir), particles, opts):
         print(p)
+    return 0
+
+
+def _render_frames(args, path: Path, opts) -> int:
+    """``render --movie`` / ``--sheet``: the records read one at a time."""
+    from ..config import tomllib
+    from ..output.result import open_fields
+    from ..viz.movie import contact_sheet, write_movie
+    try:
+        ds = open_fields(Path(args.run_dir), decode_times=False)
+        cfg = load_case(tomllib.loads(ds.attrs["configuration"]), check_files=False)
+    except (OSError, KeyError, ValueError) as exc:
+        return _fail(f"{path}: not a taichi_ice output file ({exc})")
+    with ds:
+        usable = [k for k, v in ds.data_vars.items() if "time" in v.dims and v.ndim == 3]
+        if args.field not in usable + (["speed"] if "u" in ds and "v" in ds else []):
+            return _fail(f"--field {args.field}: not in {path.name}; allowed: "
+                         + ", ".join(usable + (["speed"] if "u" in ds else [])))
+        if args.movie:
+            print(write_movie(ds, cfg, Path(args.run_dir), args.field, args.fps, opts,
+                              progress=not args.quiet))
+        if args.sheet:
+            print(contact_sheet(ds, cfg, Path(args.run_dir), args.field, opts))
     return 0
 
 

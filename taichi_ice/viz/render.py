@@ -50,10 +50,16 @@ def _ice(ds, index: int) -> np.ndarray:
 
 def field_map(ds, index: int, path: Path, style: RunStyle, field: str = "thickness",
               vrange=None) -> Path:
+    """:func:`draw_field`, written to ``path`` in the style's format; returns the path."""
+    return save(draw_field(ds, index, style, field, vrange), path, style.opts)
+
+
+def draw_field(ds, index: int, style: RunStyle, field: str = "thickness", vrange=None):
     """One field of one output as a map in the run's style: the field where there is ice
     (open water and land as legend patches), ice velocity arrows with a quiver key where
     there is ice, the frame of the domain (coastline, graticule or degrees); ``vrange``:
-    the colour range (default: the field's over the whole run, so frames compare)."""
+    the colour range (default: the field's over the whole dataset).  Returns the
+    figure."""
     fig, ax = figure(style.opts)
     x, y = map_coords(ds)
     factor, _ = style.units(field)
@@ -79,7 +85,7 @@ def field_map(ds, index: int, path: Path, style: RunStyle, field: str = "thickne
     surface_legend(ax, water=True, land=has_land)
     ax.set_title(style.title(None, float(seconds(ds)[index])), fontsize=10)
     fig.tight_layout()
-    return save(fig, path, style.opts)
+    return fig
 
 
 def thickness_map(ds, index: int, path: Path, title: str = "", style: RunStyle | None = None):

@@ -194,17 +194,20 @@ class RunStyle:
     ----------
     cfg : the run's checked case.
     ds : its fields dataset (or None); its thickness sets the run's thickness unit.
+    opts : size, DPI and format of the pictures.
+    thickness_max : the run's largest thickness (m), instead of reading ``ds``'s.
     """
 
-    def __init__(self, cfg: dict, ds=None, opts: FigureOptions = DEFAULT):
+    def __init__(self, cfg: dict, ds=None, opts: FigureOptions = DEFAULT,
+                 thickness_max: float | None = None):
         self.cfg, self.opts = cfg, opts
         self.name = cfg["case"]["name"]
         start = cfg.get("time", {}).get("start", "")
         self.start = _dt.datetime.fromisoformat(start) if start else None
         if self.start is not None:
             self.start = self.start.astimezone(_dt.timezone.utc)
-        top = math.nan
-        if ds is not None and "thickness" in ds:
+        top = math.nan if thickness_max is None else float(thickness_max)
+        if thickness_max is None and ds is not None and "thickness" in ds:
             th = np.asarray(ds["thickness"].values, float)
             top = float(np.nanmax(th)) if np.isfinite(th).any() else math.nan
         self.cm = bool(top < 0.5)               # thin ice (Bohai: ~10 cm) in cm
@@ -236,7 +239,8 @@ class RunStyle:
         if self.start is not None:
             t = self.start + _dt.timedelta(seconds=float(seconds))
             return f"{t:%Y-%m-%d %H:%M} UTC"
-        return f"t = {float(seconds) / 3600.0:.4g} h"
+        h = float(seconds) / 3600.0
+        return f"t = {h:.2f} h" if abs(h) < 10 else f"t = {h:.1f} h"
 
     def time_axis(self, seconds):
         """(values, label) of a time axis: dates (numpy datetime64) with ``time.start``,

@@ -173,9 +173,9 @@ def test_run_times_and_units():
     assert t[1] == np.datetime64("2004-01-22T07:40") and label == "time (UTC)"
     thick = xr.Dataset({"thickness": (("time", "y"), np.full((2, 3), 0.99))})
     st = RunStyle(case("ridging"), thick)
-    assert st.when(5400.0) == "t = 1.5 h" and st.units("thickness") == (1.0, "m")
+    assert st.when(5400.0) == "t = 1.50 h" and st.units("thickness") == (1.0, "m")
     title = st.title("thickness", 5400.0)
-    assert title.startswith("ridging, t = 1.5 h\n") and "mean sea-ice thickness" in title
+    assert title.startswith("ridging, t = 1.50 h\n") and "mean sea-ice thickness" in title
     assert title.endswith("(m)")
 
 
