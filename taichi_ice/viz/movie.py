@@ -17,6 +17,7 @@ of earlier frames:
 :func:`contact_sheet`: all the frames of a field on one page, small, with one colour
 bar, for a quick look at a run.
 """
+import gc
 import math
 import shutil
 import subprocess
@@ -149,6 +150,7 @@ def write_movie(ds, cfg: dict, out: Path, field: str = "thickness", fps: float =
             rec = ds.isel(time=[k]).load()
             writer.add(figure_rgb(draw_field(rec, 0, style, field, vrange)))
             del rec
+            gc.collect()       # a figure is a web of cycles: free each before the next
     finally:
         writer.close()
     return writer.path
