@@ -348,7 +348,7 @@ class Simulation:
                 with open_fields(out, decode_times=False) as ds:
                     render_run(ds, self.cfg, out,
                                particles=None if pds is None else
-                               {k: pds[k].values for k in PARTICLE_FIELDS})
+                               {k: pds[k].values for k in PARTICLE_FIELDS if k in pds})
             del pds
         return open_run(out)
 

@@ -83,7 +83,7 @@ def draw_field(ds, index: int, style: RunStyle, field: str = "thickness", vrange
     map_frame(ax, style.cfg)
     colorbar(fig, pc, ax, style.label(field))
     surface_legend(ax, water=True, land=has_land)
-    ax.set_title(style.title(None, float(seconds(ds)[index])), fontsize=10)
+    ax.set_title(style.title(field, float(seconds(ds)[index])), fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -164,7 +164,9 @@ def ridge_metrics(ds, cfg: dict, index: int = -1) -> dict:
             "wall_model": float(prof[wall]), "wall_analytic": float(ana[wall])}
 
 
-PARTICLE_FIELDS = ("x", "y", "mass", "density", "ice_thickness", "concentration")
+PARTICLE_FIELDS = ("x", "y", "mass", "density", "ice_thickness", "concentration",
+                   "smoothing_length")
+REQUIRED_PARTICLE_FIELDS = PARTICLE_FIELDS[:6]       # (files before the smoothing length)
 # picture -> the particle values it shows
 PARTICLE_QUANTITIES = ("thickness", "concentration")
 
@@ -175,7 +177,8 @@ def load_particles(path: Path) -> dict:
     variable."""
     import xarray as xr
     with xr.open_dataset(path) as pds:
-        names = PARTICLE_FIELDS + (("smoothing_length",) if "smoothing_length" in pds else ())
+        names = REQUIRED_PARTICLE_FIELDS + (("smoothing_length",) if "smoothing_length"
+                                            in pds else ())
         data = {k: np.asarray(pds[k].values).reshape(-1) for k in names}
     n = {k: v.size for k, v in data.items()}
     if len(set(n.values())) > 1:
@@ -239,7 +242,7 @@ def land_pixels(land_mask, width: int, height: int):
 
 def particle_pictures(particles: dict, cfg: dict, out: Path, land_mask=None,
                       long_side: int = 1000, style: RunStyle | None = None,
-                      use_taichi: bool = True) -> list[Path]:
+                      use_taichi: bool = True, t_end: float | None = None) -> list[Path]:
     """``particles_<q>.png`` (the SPH picture at exactly its pixel size, row 0 north) and
     ``particles_<q>_figure.<fmt>`` (the same on the domain's map, with colour bar, legend
     and title) for mean thickness and concentration."""
@@ -269,8 +272,7 @@ def particle_pictures(particles: dict, cfg: dict, out: Path, land_mask=None,
         sm = matplotlib.cm.ScalarMappable(norm, cmap)
         colorbar(fig, sm, ax, style.label(q))
         surface_legend(ax, water=True, land=land is not None)
-        ax.set_title(style.title(None, None, f"SPH picture of {n} particles (end of run)"),
-                     fontsize=10)
+        ax.set_title(style.title(q, t_end, f"SPH of {n} particles"), fontsize=10)
         fig.tight_layout()
         paths.append(save(fig, out / f"particles_{q}_figure.png", style.opts))
     return paths
@@ -322,5 +324,6 @@ def render_run(ds, cfg: dict, out: Path, particles: dict | None = None,
     if particles is None and (out / "particles.nc").is_file():
         particles = load_particles(out / "particles.nc")
     if particles is not None:
-        paths += particle_pictures(particles, cfg, out, land_mask_of(ds), style=style)
+        paths += particle_pictures(particles, cfg, out, land_mask_of(ds), style=style,
+                                   t_end=float(seconds(ds)[-1]))
     return paths
