@@ -1,4 +1,5 @@
-"""Particle pictures at any particle count, without a display and without a scatter plot.
+"""Particle pictures by area (superseded for the run's pictures by :mod:`taichi_ice.viz.sph`, whose
+Gaussian kernels leave no stripes in compressed ice; kept for its area-exact raster).
 
 A :class:`Splatter` owns a ``width x height`` pixel raster over the domain
 ``[0, length_x] x [0, length_y]`` (metres).  :meth:`Splatter.add` uploads particles in
