@@ -182,9 +182,17 @@ def ice_quiver(ax, x, y, u, v, ice, stride: int | None = None, color="white",
     q = ax.quiver(X[ok], Y[ok], uu[ok], vv[ok], color=color, scale_units="width",
                   width=0.003, scale=top * 20, edgecolor="k", linewidth=0.3)
     ref = round_speed(top)
-    ax.quiverkey(q, 0.83, 1.02, ref, f"{ref:g} m/s", labelpos="E", coordinates="axes",
-                 color=key_color, fontproperties={"size": 8})
+    key_arrow(ax, q, ref, f"{ref:g} m/s", key_color)
     return q
+
+
+def key_arrow(ax, q, ref: float, label: str, color="k"):
+    """The quiver key: an arrow of ``ref`` m/s in the lower right corner of the axes, its
+    label on a white box."""
+    qk = ax.quiverkey(q, 0.80, 0.05, ref, label, labelpos="E", coordinates="axes",
+                      color=color, fontproperties={"size": 8})
+    qk.text.set_bbox({"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1.5})
+    return qk
 
 
 class RunStyle:

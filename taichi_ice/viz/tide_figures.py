@@ -95,13 +95,12 @@ def sea_level_map(ds, path: Path, title: str = "", style=None) -> Path:
     sp = np.where(water, np.hypot(u, v), np.nan)
     top = float(np.nanmax(sp)) if np.isfinite(sp).any() else 0.0
     if top > 0:
-        from .style import round_speed
+        from .style import key_arrow, round_speed
         q = ax.quiver(x[::step], y[::step], np.where(water, u, np.nan)[sl],
                       np.where(water, v, np.nan)[sl], scale_units="width", width=0.002,
                       scale=top * 25)
         ref = round_speed(top)
-        ax.quiverkey(q, 0.83, 1.02, ref, f"{ref:g} m/s current", labelpos="E",
-                     coordinates="axes", fontproperties={"size": 8})
+        key_arrow(ax, q, ref, f"{ref:g} m/s current")
     if style is None:
         fig.colorbar(pc, ax=ax, label="sea level (m)")
         ax.set_title(f"{title}  t = {seconds(ds)[-1] / 3600:.1f} h")
