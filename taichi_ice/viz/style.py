@@ -179,8 +179,9 @@ def ice_quiver(ax, x, y, u, v, ice, stride: int | None = None, color="white",
         return None
     top = float(np.max(speed[ok]))
     X, Y = np.meshgrid(np.asarray(x)[::stride], np.asarray(y)[::stride])
+    across = max(X.shape)                     # the fastest arrow: 0.8 of their spacing
     q = ax.quiver(X[ok], Y[ok], uu[ok], vv[ok], color=color, scale_units="width",
-                  width=0.003, scale=top * 20, edgecolor="k", linewidth=0.3)
+                  width=0.003, scale=top * across * 1.25, edgecolor="k", linewidth=0.3)
     ref = round_speed(top)
     key_arrow(ax, q, ref, f"{ref:g} m/s", key_color)
     return q
