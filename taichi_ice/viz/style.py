@@ -93,8 +93,9 @@ def long_name(field: str) -> tuple[str, str]:
     from ..output.registry import FIELD_VARS
     units, name = (FIELD_VARS[field][:2] if field in FIELD_VARS
                    else LONG_NAMES.get(field, ("", field.replace("_", " "))))
-    name = re.sub(r"\s*\([^)]*\)", "", name)
+    name = re.sub(r"\s*\([^()]*\)\s*$", "", name)          # a closing note in parentheses
     name = re.sub(r",? at cell centres", "", name)
+    name = re.split(r"\s+sqrt|,\s+the ", name)[0]            # formulas stay in the files
     return units, name
 
 

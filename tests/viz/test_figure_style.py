@@ -177,6 +177,9 @@ def test_run_times_and_units():
     title = st.title("thickness", 5400.0)
     assert title.startswith("ridging, t = 1.50 h\n") and "mean sea-ice thickness" in title
     assert title.endswith("(m)")
+    from taichi_ice.viz.style import long_name             # labels without the formulas
+    assert st.label("shear") == "maximum shear strain rate (1/s)"
+    assert long_name("u") == ("m s-1", "sea-ice velocity, x-component")
 
 
 def test_period_only_when_the_series_covers_three_cycles():
