@@ -66,13 +66,14 @@ def draw_field(ds, index: int, style: RunStyle, field: str = "thickness", vrange
     ice = _ice(ds, index)
     if field == "speed":
         val = np.hypot(ds["u"].isel(time=index).values, ds["v"].isel(time=index).values)
-        whole = val
     else:
         val = ds[field].isel(time=index).values
-        whole = ds[field].values
+    if vrange is None:          # (a given range: no pass over every record per frame)
+        whole = val if field == "speed" else ds[field].values
+        cmap, norm = field_norm(field, np.asarray(whole, float) * factor)
+    else:
+        cmap, norm = field_norm(field, [], *vrange)
     val = np.where(ice, np.asarray(val, float) * factor, np.nan)
-    cmap, norm = field_norm(field, np.asarray(whole, float) * factor,
-                            *(vrange if vrange is not None else (None, None)))
     ax.set_facecolor(WATER)
     pc = ax.pcolormesh(x, y, val, shading="nearest", cmap=cmap, norm=norm)
     has_land = "land_mask" in ds and int(ds["land_mask"].max()) > 0
