@@ -130,7 +130,9 @@ def graticule(ax, cfg: dict, extent: tuple | None = None):
     from ..domain.arctic import project
     x0, x1, y0, y1 = extent or plane_extent(cfg)
     lines = []
-    inside = lambda X, Y: (X > x0) & (X < x1) & (Y > y0) & (Y < y1)   # noqa: E731
+    inside = lambda X, Y, m=0.0: ((X > x0 + m) & (X < x1 - m) & (Y > y0 + m)   # noqa: E731
+                                  & (Y < y1 - m))
+    margin = 0.05 * max(x1 - x0, y1 - y0)      # labels this far inside the frame
     lon = np.linspace(-180.0, 180.0, 721)
     for lat in np.arange(40.0, 90.0, LAT_STEP):
         X, Y = (np.asarray(a) / 1000.0 for a in project(lon, np.full_like(lon, lat)))
@@ -139,7 +141,9 @@ def graticule(ax, cfg: dict, extent: tuple | None = None):
         (ln,) = ax.plot(X, Y, color="0.35", lw=0.5, ls=":", zorder=5)
         ln.set_gid("graticule")
         lines.append(ln)
-        k = np.flatnonzero(inside(X, Y))
+        k = np.flatnonzero(inside(X, Y, margin))
+        if not k.size:
+            continue
         k = k[np.argmin(np.abs(lon[k] - 135.0))]          # labels along 135 E
         ax.text(X[k], Y[k], _degrees(lat, "N", "S"), fontsize=7, color="0.25",
                 ha="center", va="center", zorder=6, clip_on=True)
@@ -151,7 +155,9 @@ def graticule(ax, cfg: dict, extent: tuple | None = None):
         (ln,) = ax.plot(X, Y, color="0.35", lw=0.5, ls=":", zorder=5)
         ln.set_gid("graticule")
         lines.append(ln)
-        k = np.flatnonzero(inside(X, Y))
+        k = np.flatnonzero(inside(X, Y, margin))
+        if not k.size:
+            continue
         k = k[np.argmin(np.abs(lat[k] - 62.0))]
         ax.text(X[k], Y[k], _degrees(lo, "E", "W") if abs(lo) != 180 else "180\N{DEGREE SIGN}",
                 fontsize=7, color="0.25", ha="center", va="center", zorder=6, clip_on=True)

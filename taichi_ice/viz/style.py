@@ -194,6 +194,7 @@ def key_arrow(ax, q, ref: float, label: str, color="k"):
     qk = ax.quiverkey(q, 0.80, 0.05, ref, label, labelpos="E", coordinates="axes",
                       color=color, fontproperties={"size": 8})
     qk.text.set_bbox({"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1.5})
+    qk.set_zorder(8)                            # above coastline and graticule labels
     return qk
 
 
