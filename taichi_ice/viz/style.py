@@ -131,6 +131,13 @@ def field_norm(field: str, values, vmin=None, vmax=None):
 
 def colorbar(fig, mappable, ax, label: str, **kw):
     """A colour bar with the locator's ticks (at most about 6, at round values)."""
+    from matplotlib.axes import Axes
+    if isinstance(ax, Axes) and not kw and ax.get_aspect() != "auto":
+        # one map of fixed aspect: the bar's fraction scaled by the map's height over its
+        # width makes it as tall as the map (not as the figure)
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        ratio = abs(y1 - y0) * float(ax.get_aspect()) / max(abs(x1 - x0), 1e-300)
+        kw = {"fraction": 0.046 * min(max(ratio, 0.2), 5.0), "pad": 0.04}
     cb = fig.colorbar(mappable, ax=ax, label=label, **kw)
     if not isinstance(mappable.norm, mcolors.LogNorm):
         cb.locator = ticker.MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10])

@@ -89,7 +89,10 @@ def sea_level_map(ds, path: Path, title: str = "", style=None) -> Path:
     cmap, norm = field_norm("ssh", ssh[water])
     pc = ax.pcolormesh(x, y, np.where(water, ssh, np.nan), shading="nearest", cmap=cmap,
                        norm=norm)
-    _land(ax, ds, x, y)
+    if style is None:
+        _land(ax, ds, x, y)
+    else:                       # the map frame draws the coastline
+        land_overlay(ax, ds, x, y)
     step = max(1, int(round(max(len(x), len(y)) / 30)))
     sl = (slice(None, None, step), slice(None, None, step))
     sp = np.where(water, np.hypot(u, v), np.nan)
