@@ -98,6 +98,16 @@ def _degrees(v: float, pos: str, neg: str) -> str:
     return f"{txt}\N{DEGREE SIGN}{hemi}"
 
 
+def map_ratio(cfg: dict, extent: tuple | None = None) -> float:
+    """Height over width of the domain's map as drawn (degrees: at the middle latitude's
+    aspect)."""
+    x0, x1, y0, y1 = extent or plane_extent(cfg)
+    r = (y1 - y0) / max(x1 - x0, 1e-300)
+    if _domain(cfg).lonlat_maps:
+        r /= math.cos(math.radians(0.5 * (y0 + y1)))
+    return r
+
+
 def coastline(ax, cfg: dict, extent: tuple | None = None, samples: int = COAST_SAMPLES):
     """The coastline of a geographic map (lonlat or Arctic) as a contour of the land mask;
     returns the contour set (gid ``coastline``), or None on a basin."""

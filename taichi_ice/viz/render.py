@@ -28,9 +28,9 @@ import numpy as np  # noqa: E402
 
 from ..core.analytic import ridge_profile  # noqa: E402
 from ..domain.base import domain_class  # noqa: E402
-from .maps import land_overlay, map_frame, plane_extent, seconds  # noqa: E402
+from .maps import land_overlay, map_frame, map_ratio, plane_extent, seconds  # noqa: E402
 from .style import (DEFAULT, LAND, WATER, FigureOptions, RunStyle, colorbar,  # noqa: E402
-                    field_norm, figure, ice_quiver, save,
+                    field_norm, figure, ice_quiver, map_size, save,
                     surface_legend)
 
 
@@ -60,7 +60,7 @@ def draw_field(ds, index: int, style: RunStyle, field: str = "thickness", vrange
     there is ice, the frame of the domain (coastline, graticule or degrees); ``vrange``:
     the colour range (default: the field's over the whole dataset).  Returns the
     figure."""
-    fig, ax = figure(style.opts)
+    fig, ax = figure(style.opts, size=map_size(style.opts, map_ratio(style.cfg)))
     x, y = map_coords(ds)
     factor, _ = style.units(field)
     ice = _ice(ds, index)
@@ -266,8 +266,8 @@ def particle_pictures(particles: dict, cfg: dict, out: Path, land_mask=None,
         rgb = compose(val, arr["coverage"], cmap, norm, land)
         paths.append(save_png(rgb, out / f"particles_{q}.png", norm.vmin, norm.vmax,
                               style.label(q)))
-        fig, ax = figure(style.opts)
         extent = plane_extent(cfg)
+        fig, ax = figure(style.opts, size=map_size(style.opts, map_ratio(cfg, extent)))
         ax.imshow(rgb, extent=extent, origin="upper", interpolation="antialiased")
         map_frame(ax, cfg, extent)
         sm = matplotlib.cm.ScalarMappable(norm, cmap)

@@ -46,9 +46,9 @@ FORMATS = ("png", "pdf", "svg")
 FIELD_STYLE = {
     "thickness": ("sequential", "viridis"),
     "ice_thickness": ("sequential", "viridis"),
-    "concentration": ("sequential", "cividis"),
+    "concentration": ("sequential", "plasma"),   # (cividis' top is near the water grey)
     "mass": ("sequential", "viridis"),
-    "strength": ("sequential", "plasma"),
+    "strength": ("sequential", "inferno"),
     "speed": ("sequential", "magma"),
     "divergence": ("diverging", "RdBu_r"),
     "ssh": ("diverging", "RdBu_r"),
@@ -77,6 +77,16 @@ def figure(opts: FigureOptions = DEFAULT, nrows: int = 1, ncols: int = 1, size=N
            **kw):
     """(figure, axes) of the style's size and DPI."""
     return plt.subplots(nrows, ncols, figsize=size or opts.size, dpi=opts.dpi, **kw)
+
+
+def map_size(opts: FigureOptions, ratio: float):
+    """The figure size of one map whose height over width is ``ratio``: the options' size
+    when the user gave one, else 6.4 in wide and as tall as the map needs (a long
+    channel gets a low figure, not a band in a tall white page)."""
+    if opts.size != DEFAULT.size:
+        return opts.size
+    w = DEFAULT.size[0]
+    return (w, min(max(0.78 * w * ratio + 1.0, 3.0), 9.0))
 
 
 def save(fig, path, opts: FigureOptions = DEFAULT) -> Path:

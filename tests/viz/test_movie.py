@@ -64,7 +64,9 @@ def test_movie_gif_has_one_frame_per_record(tmp_path, capsys, monkeypatch):
         for k in range(6):
             im.seek(k)
             frames.append(np.asarray(im.convert("RGB"), float))
-    assert frames[0].shape[:2] == (540, 640)
+    from taichi_ice.viz.style import DEFAULT, map_size
+    h = round(100 * map_size(DEFAULT, 1.0)[1])                   # a square basin's map
+    assert all(f.shape[:2] == (h, 640) for f in frames)
     assert all(np.abs(frames[k + 1] - frames[k]).mean() > 0.1 for k in range(5))
 
 
