@@ -1,8 +1,8 @@
 """The ensemble's statistics of the structure loads (``[[structure]]``, docs/loads.md):
-which of the gathered ``load_<var>`` get a mean, spread and percentiles, the fractions
-of members in each state of the flag variables, ``loads_<structure>_ensemble.png``, and the
-members-and-spread panels that it and the point series' pictures share.
-Used by :func:`taichi_ice.driver.ensemble._statistics`.
+which of the gathered ``load_<var>`` get a mean, spread and percentiles, and the fractions
+of members in each state of the flag variables.  Used by
+:func:`taichi_ice.driver.ensemble._statistics`; ``loads_<structure>_ensemble.png`` is drawn
+by :func:`taichi_ice.viz.series.ensemble_loads_picture`.
 
 The continuous variables (:data:`LOAD_STAT_VARS`) get the statistics of the fields.  The
 flags do not: a mean failure mode (0 open water ... 3 bending) means nothing.  For them

@@ -147,7 +147,8 @@ def colorbar(fig, mappable, ax, label: str, **kw):
         # width makes it as tall as the map (not as the figure)
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
         ratio = abs(y1 - y0) * float(ax.get_aspect()) / max(abs(x1 - x0), 1e-300)
-        kw = {"fraction": 0.046 * min(max(ratio, 0.2), 5.0), "pad": 0.04}
+        kw = ({"fraction": 0.046 * min(ratio, 5.0), "pad": 0.04} if ratio >= 0.4 else
+              {"orientation": "horizontal", "fraction": 0.08, "pad": 0.2, "aspect": 40})
     cb = fig.colorbar(mappable, ax=ax, label=label, **kw)
     if not isinstance(mappable.norm, mcolors.LogNorm):
         cb.locator = ticker.MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10])

@@ -85,7 +85,9 @@ def sea_level_map(ds, path: Path, title: str = "", style=None) -> Path:
     if style is None:
         fig, ax = plt.subplots(figsize=(7.0, 4.8), dpi=100)
     else:
-        fig, ax = figure(style.opts)
+        from .maps import map_ratio
+        from .style import map_size
+        fig, ax = figure(style.opts, size=map_size(style.opts, map_ratio(style.cfg)))
     cmap, norm = field_norm("ssh", ssh[water])
     pc = ax.pcolormesh(x, y, np.where(water, ssh, np.nan), shading="nearest", cmap=cmap,
                        norm=norm)
