@@ -177,10 +177,12 @@ def contact_sheet(ds, cfg: dict, out: Path, field: str = "thickness",
     pc = None
     for ax, k in zip(axes.ravel(), picks):
         rec = ds.isel(time=k).load()
+        val = (np.hypot(rec["u"].values, rec["v"].values) if field == "speed"
+               else np.asarray(rec[field].values, float))
         ice = np.nan_to_num(rec["concentration"].values) > 1e-3 if "concentration" in rec \
-            else np.ones(rec[field].shape, bool)
+            else np.ones(val.shape, bool)
         ax.set_facecolor("0.85")
-        pc = ax.pcolormesh(x, y, np.where(ice, rec[field].values * factor, np.nan),
+        pc = ax.pcolormesh(x, y, np.where(ice, val * factor, np.nan),
                            shading="nearest", cmap=cmap, norm=norm)
         land_overlay(ax, rec, x, y)
         map_frame(ax, cfg, coast=False)

@@ -94,6 +94,8 @@ def test_sheet_and_still_options(tmp_path, capsys):
     assert capsys.readouterr().out.split()[-1] == str(sheet)
     img = mpimg.imread(sheet)
     assert img.shape[0] == round(50 * (2.2 * 2 + 0.8))          # 3 x 2 panels, 50 dpi
+    assert main(["render", str(run), "--sheet", "--field", "speed", "--dpi", "40"]) == 0
+    assert mpimg.imread(run / "sheet_speed.png").shape[0] == round(40 * (2.2 * 2 + 0.8))
     for bad, word in ((["--field", "nothing"], "--field nothing"),
                       (["--size", "big"], "--size big"), (["--dpi", "0"], "--dpi 0")):
         assert main(["render", str(run), "--sheet", *bad]) == 2
