@@ -93,10 +93,10 @@ def test_sheet_compressed_3_to_1_has_no_open_water(tmp_path, cpu_arch, l_factor)
     assert np.linalg.norm(ice_colour - WATER) > 100
     assert np.all(np.linalg.norm(inside - ice_colour, axis=2) < 0.02 * 255 * math.sqrt(3))
     assert dist.min() > 100
-    a = sph_arrays(p, cfg, 1000, 1000, use_taichi=False)
-    c = a["coverage"][:, 550:]
+    a = sph_arrays(p, cfg, 500, 500)                           # (the Taichi splat)
+    c = a["coverage"][:, 275:]
     assert c.min() > 0.9 and c.max() < 1.1
-    np.testing.assert_allclose(a["thickness"][:, 550:], 0.6, rtol=0.01)
+    np.testing.assert_allclose(a["thickness"][:, 275:], 0.6, rtol=0.01)
     outside = img[:, :500 - 3 * 25]                              # open water, west
     np.testing.assert_allclose(outside.reshape(-1, 3), np.broadcast_to(WATER, (
         outside.size // 3, 3)), atol=1.0)
