@@ -36,9 +36,11 @@ PATH_MAX = 4096                     # bytes of a whole path (Linux)
 OWNED = ("fields.nc", "fields.nc.tmp", "tracks.nc", "tracks.nc.tmp", "particles.nc",
          "summary.json", "run.log", INPUTS, "series_*.nc", "loads_*.nc",
          "records/fields_*.nc*", "records/tracks_*.nc*", "checkpoints/restart_*.nc*",
-         "thickness_*.png", "shear.png", "profile.png", "series_*.png", "loads_*.png",
-         "particles_*.png", "sea_level_map.png", "tide_channel_amplitude.png",
-         "ice_thickness_maps.png", "ice_concentration_maps.png")
+         *(f"{stem}.{ext}" for ext in ("png", "pdf", "svg")     # every still's format
+           for stem in ("thickness_*", "shear", "profile", "series_*", "loads_*",
+                        "particles_*", "sea_level_map", "tide_channel_amplitude",
+                        "ice_thickness_maps", "ice_concentration_maps", "sheet_*")),
+         "movie_*.mp4", "movie_*.gif")
 
 
 def check_path(path: str | Path, what: str) -> None:

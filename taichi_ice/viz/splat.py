@@ -1,4 +1,5 @@
-"""Particle pictures at any particle count, without a display and without a scatter plot.
+"""Particle pictures by area (superseded for the run's pictures by :mod:`taichi_ice.viz.sph`, whose
+Gaussian kernels leave no stripes in compressed ice; kept for its area-exact raster).
 
 A :class:`Splatter` owns a ``width x height`` pixel raster over the domain
 ``[0, length_x] x [0, length_y]`` (metres).  :meth:`Splatter.add` uploads particles in
@@ -42,8 +43,7 @@ from taichi.lang import impl, util  # noqa: E402
 FIELDS = ("x", "y", "mass", "density", "ice_thickness", "concentration")
 QUANTITIES = {"thickness": (0, "mean ice thickness N h_i (m)"),
               "concentration": (1, "ice concentration N")}
-WATER = (0.85, 0.85, 0.85)          # open water, as in the grid maps of render.py
-LAND = (0.55, 0.45, 0.33)
+from .style import LAND, WATER  # noqa: E402  (one palette)
 MAX_FOOTPRINT = 32.0                # px, the largest footprint side of one particle
 CHUNK = 1 << 22
 
