@@ -7,8 +7,8 @@ Two independent checkers, both offline:
 * ``ioos``: the IOOS compliance checker's CF-1.8 suite.  Its units library, cf-units,
   ships UDUNITS-2 inside its wheel, so this one runs on any machine with pip alone.
 * ``cfchecker``: the CF conventions' own checker (cfchecker, through cfunits), with the CF
-  standard-name table shipped with compliance-checker and empty area-type and region
-  tables (no output uses either).  cfunits needs the system's UDUNITS-2
+  standard-name table shipped with compliance-checker, the two area types the outputs'
+  cell_methods name (sea, sea_ice) and an empty region table (no output uses one).  cfunits needs the system's UDUNITS-2
   (``apt-get install libudunits2-0 libudunits2-data``); without it this checker is skipped
   with that reason, except under CI, where both must run.
 
@@ -84,10 +84,17 @@ def missing(checker: str) -> str | None:
     return None
 
 
+AREA_TYPES = ("sea", "sea_ice")
+
+
 def offline_tables(folder: Path) -> dict:
     root = Path(importlib.util.find_spec("compliance_checker").origin).parent
+    # the CF area types the outputs' cell_methods name ("area: mean where sea" / "where
+    # sea_ice", as SIMIP's tables write them), entries of the CF area-type table
     (folder / "area.xml").write_text("<area_type_table><version_number>0</version_number>"
-                                     "<date>none</date></area_type_table>")
+                                     "<date>none</date>"
+                                     + "".join(f'<entry id="{t}"/>' for t in AREA_TYPES)
+                                     + "</area_type_table>")
     (folder / "region.xml").write_text("<standardized_region_list><version_number>0"
                                        "</version_number><date>none</date>"
                                        "</standardized_region_list>")

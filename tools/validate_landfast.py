@@ -100,7 +100,9 @@ def _files(out: Path, depth_x) -> tuple[Path, Path]:
     xr.Dataset({"depth": (("y", "x"), depth_x(x)[None, :] * ones, {"units": "m"})},
                coords=coords).to_netcdf(folder / "shoal_depth.nc")
     on = (x < X_ICE)[None, :] * ones
-    xr.Dataset({"thickness": (("y", "x"), THICK * on, {"units": "m"}),
+    xr.Dataset({"thickness": (("y", "x"), THICK * on,
+                              {"units": "m", "standard_name": "sea_ice_thickness",
+                               "cell_methods": "area: mean where sea_ice"}),
                 "concentration": (("y", "x"), on, {"units": "1"})},
                coords=coords).to_netcdf(folder / "shoal_ice.nc")
     return folder / "shoal_depth.nc", folder / "shoal_ice.nc"
@@ -202,7 +204,7 @@ def _bohai_files(out: Path, factor: float) -> Path:
     """The Bohai stand-in ice with its thickness times ``factor``."""
     import xarray as xr
     ds = xr.open_dataset(CASES / "bohai" / "ice_standin_20040122.nc").load()
-    ds["thickness"] = ds["thickness"] * factor
+    ds["thickness"] = (ds["thickness"] * factor).assign_attrs(ds["thickness"].attrs)
     path = out / "runs" / "landfast" / f"bohai_ice_x{factor:g}.nc"
     path.parent.mkdir(parents=True, exist_ok=True)
     ds.to_netcdf(path)

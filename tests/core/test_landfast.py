@@ -39,7 +39,9 @@ def write_shoal(tmp_path, depth=None):
     xr.Dataset({"depth": (("y", "x"), depth, {"units": "m"})}, coords=coords).to_netcdf(
         tmp_path / "shoal.nc")
     on = (x < X_ICE)[None, :] * np.ones((len(y), 1))
-    xr.Dataset({"thickness": (("y", "x"), THICK * on, {"units": "m"}),
+    xr.Dataset({"thickness": (("y", "x"), THICK * on,
+                              {"units": "m", "standard_name": "sea_ice_thickness",
+                               "cell_methods": "area: mean where sea_ice"}),
                 "concentration": (("y", "x"), on, {"units": "1"})},
                coords=coords).to_netcdf(tmp_path / "ice.nc")
     return tmp_path / "shoal.nc", tmp_path / "ice.nc"

@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 from test_cli import cli
 
-from taichi_ice.config import SCHEDULE_KEYS, ConfigError, load_case
+from taichi_ice.config import SCHEDULE_KEYS, ConfigError, check_schedules, load_case
 
 CASE = ROOT / "cases" / "ridging.toml"
 
@@ -46,7 +46,8 @@ def test_every_shipped_case_keeps_to_its_steps():
     for case in sorted((ROOT / "cases").glob("*.toml")):
         if "[ensemble]" in case.read_text() and "[case]" not in case.read_text():
             continue
-        load_case(case)
+        # the schedules alone: the hindcast's input files are generated, not shipped
+        check_schedules(str(case), load_case(case, check_files=False))
 
 
 def test_a_stored_configuration_of_an_earlier_version_is_read_as_it_ran():
