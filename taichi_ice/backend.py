@@ -119,11 +119,42 @@ def _cheap_class_check() -> None:
     kernel_impl._inside_class = inside_class
 
 
+def _value_template_keys() -> None:
+    """Taichi keys a data-oriented template argument by its identity (a weak reference),
+    so each new model compiled every kernel again.  Objects of the package's
+    :class:`taichi_ice.core.pool.Keyed` classes are keyed instead by their class, their
+    attributes' values and their fields' identities (``Keyed._template_key``): what a
+    kernel compiled for them reads.  Others, and Keyed objects with attributes of other
+    kinds, keep Taichi's key.  Skipped where Taichi's internals differ from 1.7's."""
+    try:
+        from taichi.lang import kernel_impl
+        template = kernel_impl.template
+    except (ImportError, AttributeError):
+        return
+    mapper = getattr(kernel_impl, "TaichiCallableTemplateMapper", None)
+    original = getattr(mapper, "extract_arg", None)
+    if original is None or getattr(original, "_memoised", False):
+        return
+    from .core.pool import Keyed
+
+    def extract_arg(arg, anno, arg_name):
+        if isinstance(arg, Keyed) and isinstance(anno, template):
+            key = arg._template_key()
+            if key is not None:
+                return key
+        return original(arg, anno, arg_name)
+
+    extract_arg._memoised = True
+    extract_arg.__wrapped__ = original
+    mapper.extract_arg = staticmethod(extract_arg)
+
+
 # Taichi's compile-time bookkeeping, cheaper (pure Python: no ti.init needed); at import,
 # before the package's kernels are decorated
 _memoise_source_positions()
 _memoise_sources()
 _cheap_class_check()
+_value_template_keys()
 
 
 class BackendError(RuntimeError):
@@ -200,6 +231,8 @@ def reset() -> None:
     if _state:
         ti.reset()
         _state.clear()
+        from .core import pool
+        pool.clear()
 
 
 def restart() -> dict:

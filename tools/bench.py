@@ -37,6 +37,7 @@ import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
@@ -476,6 +477,116 @@ def _child(cmd: list, args, end, head: str, tail: str):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+# -- start-up cost (--startup) ------------------------------------------------------------
+# The child runs in a fresh interpreter with the tree under test first on sys.path (the
+# "before" tree need not have this tool), times its phases and prints one JSON line.
+STARTUP_CHILD = r"""
+import gc, json, os, sys, time
+t0 = time.perf_counter()
+import taichi as ti
+from taichi_ice import backend
+from taichi_ice.config import load_case
+from taichi_ice.core.model import Model
+t1 = time.perf_counter()
+backend.init("cpu", threads=THREADS)
+t2 = time.perf_counter()
+models = []
+for k in range(MODELS):
+    cfg = load_case(CASE)
+    a = time.perf_counter()
+    m = Model(cfg)
+    b = time.perf_counter()
+    m.step()
+    ti.sync()
+    c = time.perf_counter()
+    models.append({"construct": b - a, "first_step": c - b,
+                   "u": float(abs(m.grid.u.to_numpy()).sum()),
+                   "x": float(m.particles.x.to_numpy().sum())})
+    del m
+    gc.collect()
+print(json.dumps({"import": t1 - t0, "init": t2 - t1, "models": models,
+                  "file": os.path.dirname(backend.__file__)}))
+"""
+
+
+def startup_case(cells: int = 10) -> dict:
+    """The start-up case: the bench's basin at ``cells`` x ``cells`` 1 km cells, the
+    package's default solver, one step to take."""
+    return {"case": {"name": "startup"},
+            "domain": {"length_x": cells * 1000.0, "length_y": cells * 1000.0},
+            "grid": {"dx": 1000.0, "dy": 1000.0}, "particles": {"per_cell": 2},
+            "time": {"dt": 60.0, "duration": 60.0},
+            "ice": {"thickness": 0.5, "concentration": 1.0},
+            "wind": {"speed": 10.0, "direction": 240.0},
+            "physics": {"coriolis": 1.46e-4}}
+
+
+def _startup_child(tree: str, cache: str, models: int, threads) -> dict:
+    code = (STARTUP_CHILD.replace("THREADS", repr(threads)).replace("MODELS", str(models))
+            .replace("CASE", repr(startup_case())))
+    env = dict(os.environ, PYTHONPATH=tree, TI_OFFLINE_CACHE_FILE_PATH=cache)
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, cwd=tempfile.gettempdir())
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise SystemExit(f"the start-up child of {tree} failed: "
+                         f"{out.stderr.strip().splitlines()[-1:]}")
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    if os.path.realpath(r["file"]) != os.path.realpath(os.path.join(tree, "taichi_ice")):
+        raise SystemExit(f"the child imported {r['file']}, not {tree}'s taichi_ice")
+    r["wall"] = wall
+    return r
+
+
+def startup(args) -> dict:
+    """Time to the first step, by phase: cold (an empty kernel cache), warm (a new process
+    on that cache) and in-process (the 2nd and 3rd model of one process), for each tree
+    (``--before`` first, then this one), all in this one run."""
+    trees = ([("before", os.path.abspath(args.before))] if args.before else []) + \
+        [("after", os.path.abspath(ROOT))]
+    rows = []
+    for label, tree in trees:
+        with tempfile.TemporaryDirectory(prefix="ti_cache_") as cache:
+            cold = _startup_child(tree, cache, 3, args.threads)
+            warm = _startup_child(tree, cache, 1, args.threads)
+        for name, r, k in (("cold", cold, 0), ("warm", warm, 0), ("in-process 2nd", cold, 1),
+                           ("in-process 3rd", cold, 2)):
+            m = r["models"][k]
+            first = k == 0
+            total = (r["import"] + r["init"] if first else 0.0) + m["construct"] + m["first_step"]
+            rows.append({"code": label, "row": name,
+                         "import": r["import"] if first else None,
+                         "init": r["init"] if first else None,
+                         "construct": m["construct"], "first_step": m["first_step"],
+                         "to_first_step": total, "process_wall": r["wall"] if first else None,
+                         "u": m["u"], "x": m["x"]})
+    return {"case": "10 x 10 cells, 400 particles, default solver, one step",
+            "targets": STARTUP_TARGETS, "rows": rows}
+
+
+STARTUP_TARGETS = {"in-process 2nd": 2.0, "warm": 5.0}
+
+
+def _startup_table(r: dict) -> str:
+    f = lambda v: "" if v is None else f"{v:.2f}"   # noqa: E731
+    lines = [f"start-up: {r['case']}; seconds", "",
+             "| code | row | import | ti.init | Model() | first step | to first step | "
+             "process wall | target |", "|---|---|---|---|---|---|---|---|---|"]
+    for x in r["rows"]:
+        target = r["targets"].get(x["row"])
+        lines.append(f"| {x['code']} | {x['row']} | {f(x['import'])} | {f(x['init'])} | "
+                     f"{f(x['construct'])} | {f(x['first_step'])} | {f(x['to_first_step'])} | "
+                     f"{f(x['process_wall'])} | {'' if target is None else f'<= {target:g}'} |")
+    same = {}
+    for x in r["rows"]:
+        same.setdefault(x["row"], set()).add((x["u"], x["x"]))
+    lines += ["", "same state after the step in every row and both trees: "
+              + ("yes" if len({v for s in same.values() for v in s}) == 1 else
+                 f"NO: {same}")]
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--particles", type=float, default=1e6)
@@ -527,7 +638,16 @@ def main() -> None:
                     help="time the fields writer per record (tools/output_bench.py)")
     ap.add_argument("--configs", help="--output: CELLSxRECORDSxLEVEL,... (default: records "
                                       "10, 100, 1000 at 256^2; 512^2 to 2560^2; zlib levels)")
+    ap.add_argument("--startup", action="store_true",
+                    help="time to the first step: cold, warm and in-process (a 10 x 10 case)")
+    ap.add_argument("--before", metavar="TREE",
+                    help="--startup: also time this checkout of the package (e.g. the main "
+                         "branch's), in the same run")
     args = ap.parse_args()
+    if args.startup:
+        r = startup(args)
+        print(json.dumps(r) if args.json else _startup_table(r))
+        return
     if args.output:
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
         import output_bench

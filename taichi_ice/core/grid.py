@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import taichi as ti
 
+from . import pool
+
 # Taichi's CPU runtime (1.7.4) runs a parallel range of up to 512 iterations on one
 # thread whatever its block_dim (measured: per-thread CPU times of a 32-iteration loop),
 # so a loop over a few hundred grid lines used one core.  Such loops run over
@@ -21,7 +23,7 @@ SERIAL_CELLS = 16384   # grids up to 128 x 128 run their grid loops serially on 
 
 
 @ti.data_oriented
-class Grid:
+class Grid(pool.Keyed):
     """C-grid geometry and state.
 
     Parameters
@@ -46,50 +48,51 @@ class Grid:
         # lines (GPU threads) touch neighbouring memory (solver.lines)
         self.coalesced = (lines == "coalesced") or (lines == "auto" and self.gpu)
         cells, ufaces, vfaces = (nx, ny), (nx + 1, ny), (nx, ny + 1)
-        self.mask = ti.field(ti.i32, cells)              # 1 water, 0 land
-        self.umask = ti.field(ti.i32, ufaces)            # 1 where U is free
-        self.vmask = ti.field(ti.i32, vfaces)
-        # cell centres
-        self.mass = ti.field(float, cells)               # M = rho_i h (kg/m2)
-        self.concentration = ti.field(float, cells)      # N (1)
-        self.thickness = ti.field(float, cells)          # h = N h_i (m)
-        self.ice_thickness = ti.field(float, cells)      # h_i (m)
-        self.strength_raw = ti.field(float, cells)       # P2G'd strength resultant (N/m)
-        self.pressure = ti.field(float, cells)           # P of Eq. 2 as a resultant (N/m)
-        self.zeta = ti.field(float, cells)               # bulk viscosity x h (kg/s)
-        self.eta = ti.field(float, cells)                # shear viscosity x h (kg/s)
-        self.divergence = ti.field(float, cells)         # eps_11 + eps_22 (1/s)
-        self.out_divergence = ti.field(float, cells)     # deformation rates for the
-        self.out_shear = ti.field(float, cells)          # output (1/s)
-        self.ssh = ti.field(float, cells)                # sea-surface height zeta_s (m)
-        self.eta_corner = ti.field(float, (nx + 1, ny + 1))
-        # velocity points
-        self.u = ti.field(float, ufaces)
-        self.v = ti.field(float, vfaces)
-        self.u_old = ti.field(float, ufaces)
-        self.v_old = ti.field(float, vfaces)
-        self.wind_u = ti.field(float, ufaces)
-        self.wind_v = ti.field(float, vfaces)
-        self.current_u = ti.field(float, ufaces)
-        self.current_v = ti.field(float, vfaces)
-        # scratch of the batched line solver: x-lines indexed [face i, row j] (rows
-        # contiguous), y-lines [column i, face j], or [face j, column i] when coalesced
-        self.xa, self.xb, self.xc, self.xd, self.xcp, self.xdp = (
-            ti.field(float, (nx + 1, ny)) for _ in range(6))
-        yshape = (ny + 1, nx) if self.coalesced else (nx, ny + 1)
-        self.ya, self.yb, self.yc, self.yd, self.ycp, self.ydp = (
-            ti.field(float, yshape) for _ in range(6))
-        # the momentum residual's line sums (kernels/momentum.residual_stage)
-        self.res_x, self.res_nx = ti.field(float, ny), ti.field(ti.i32, ny)
-        self.res_y, self.res_ny = ti.field(float, nx), ti.field(ti.i32, nx)
-        self.res_xu, self.res_yu = ti.field(float, ny), ti.field(float, nx)
-        self.residual_out = ti.field(float, 6)
-        # metric of a longitude-latitude grid (set_metric): x-lengths are dx * mx at cell
-        # rows (mx_c) and y-face rows (mx_v); Coriolis by row.  A plane keeps mx = 1.
-        self.metric = False
-        self.mx_c, self.f_c = ti.field(float, ny), ti.field(float, ny)
-        self.mx_v, self.f_v = ti.field(float, ny + 1), ti.field(float, ny + 1)
-        self.lat_min_rad, self.cos_lat0, self.radius = 0.0, 1.0, 1.0
+        with pool.batch():             # zeroed together (reused fields too)
+            self.mask = pool.field(ti.i32, cells)              # 1 water, 0 land
+            self.umask = pool.field(ti.i32, ufaces)            # 1 where U is free
+            self.vmask = pool.field(ti.i32, vfaces)
+            # cell centres
+            self.mass = pool.field(float, cells)               # M = rho_i h (kg/m2)
+            self.concentration = pool.field(float, cells)      # N (1)
+            self.thickness = pool.field(float, cells)          # h = N h_i (m)
+            self.ice_thickness = pool.field(float, cells)      # h_i (m)
+            self.strength_raw = pool.field(float, cells)       # P2G'd strength resultant (N/m)
+            self.pressure = pool.field(float, cells)           # P of Eq. 2 as a resultant (N/m)
+            self.zeta = pool.field(float, cells)               # bulk viscosity x h (kg/s)
+            self.eta = pool.field(float, cells)                # shear viscosity x h (kg/s)
+            self.divergence = pool.field(float, cells)         # eps_11 + eps_22 (1/s)
+            self.out_divergence = pool.field(float, cells)     # deformation rates for the
+            self.out_shear = pool.field(float, cells)          # output (1/s)
+            self.ssh = pool.field(float, cells)                # sea-surface height zeta_s (m)
+            self.eta_corner = pool.field(float, (nx + 1, ny + 1))
+            # velocity points
+            self.u = pool.field(float, ufaces)
+            self.v = pool.field(float, vfaces)
+            self.u_old = pool.field(float, ufaces)
+            self.v_old = pool.field(float, vfaces)
+            self.wind_u = pool.field(float, ufaces)
+            self.wind_v = pool.field(float, vfaces)
+            self.current_u = pool.field(float, ufaces)
+            self.current_v = pool.field(float, vfaces)
+            # scratch of the batched line solver: x-lines indexed [face i, row j] (rows
+            # contiguous), y-lines [column i, face j], or [face j, column i] when coalesced
+            self.xa, self.xb, self.xc, self.xd, self.xcp, self.xdp = (
+                pool.field(float, (nx + 1, ny)) for _ in range(6))
+            yshape = (ny + 1, nx) if self.coalesced else (nx, ny + 1)
+            self.ya, self.yb, self.yc, self.yd, self.ycp, self.ydp = (
+                pool.field(float, yshape) for _ in range(6))
+            # the momentum residual's line sums (kernels/momentum.residual_stage)
+            self.res_x, self.res_nx = pool.field(float, ny), pool.field(ti.i32, ny)
+            self.res_y, self.res_ny = pool.field(float, nx), pool.field(ti.i32, nx)
+            self.res_xu, self.res_yu = pool.field(float, ny), pool.field(float, nx)
+            self.residual_out = pool.field(float, 6)
+            # metric of a longitude-latitude grid (set_metric): x-lengths are dx * mx at cell
+            # rows (mx_c) and y-face rows (mx_v); Coriolis by row.  A plane keeps mx = 1.
+            self.metric = False
+            self.mx_c, self.f_c = pool.field(float, ny), pool.field(float, ny)
+            self.mx_v, self.f_v = pool.field(float, ny + 1), pool.field(float, ny + 1)
+            self.lat_min_rad, self.cos_lat0, self.radius = 0.0, 1.0, 1.0
         self.mx_c.fill(1.0)
         self.mx_v.fill(1.0)
         self.set_mask(np.ones((nx, ny), dtype=np.int32))
@@ -112,10 +115,11 @@ class Grid:
         """Add the fields of the seabed stress (kernels/seabed.py): the cells' water depth
         ``depth`` (m, (nx, ny)) and the faces' stress factors T_b (N/m2).  Only a case with
         ``physics.seabed_stress`` has them."""
-        self.depth = ti.field(float, (self.nx, self.ny))
+        with pool.batch():
+            self.depth = pool.field(float, (self.nx, self.ny))
+            self.seabed_u = pool.field(float, (self.nx + 1, self.ny))
+            self.seabed_v = pool.field(float, (self.nx, self.ny + 1))
         self.depth.from_numpy(np.asarray(depth, dtype=np.float64))
-        self.seabed_u = ti.field(float, (self.nx + 1, self.ny))
-        self.seabed_v = ti.field(float, (self.nx, self.ny + 1))
 
     def set_mask(self, mask: np.ndarray) -> None:
         """Set the land mask (1 water, 0 land; shape (nx, ny)) and derive the face masks."""

@@ -26,7 +26,7 @@ from .. import backend
 from ..config import EARTH_RADIUS, ConfigError, grid_shape, origin, start_datetime
 from ..domain.base import make_domain
 from ..forcing import idealized, sources
-from . import solvers
+from . import pool, solvers
 from .grid import Grid
 from .kernels import advection, momentum, rheology, seabed, sph, transfer
 from .kernels.funcs import x_scale
@@ -35,7 +35,7 @@ from .timers import PhaseTimers
 
 
 @ti.data_oriented
-class Physics:
+class Physics(pool.Keyed):
     """Physical parameters of a case (SI units), read by the kernels at compile time."""
 
     def __init__(self, cfg: dict):
@@ -126,6 +126,24 @@ class Model:
 
     def __init__(self, cfg: dict, mask: np.ndarray | None = None):
         backend.require()
+        # the fields come from a lease: those of an earlier model of the same shapes where
+        # it is gone, so that its compiled kernels serve this one (core/pool.py)
+        self._lease = lease = pool.new_lease()
+        try:
+            with pool.active(lease):
+                self._build(cfg, mask)
+        except BaseException:
+            lease.release()
+            raise
+        lease.own(self, self.grid, self.particles)
+
+    def close(self) -> None:
+        """Hand the model's fields back now (a later model reuses them and the kernels
+        compiled for them); the model cannot step after.  Without it they go back when
+        the model, its grid and its particles are garbage-collected."""
+        self._lease.release()
+
+    def _build(self, cfg: dict, mask: np.ndarray | None) -> None:
         self.cfg = cfg
         nx, ny = grid_shape(cfg)
         dx, dy = cfg["grid"]["dx"], cfg["grid"]["dy"]
@@ -198,8 +216,9 @@ class Model:
             water = 1 - self.land_mask
             g.concentration.from_numpy(n_cell * water * (h_cell > 0))
             g.thickness.from_numpy(n_cell * h_cell * water)
-            g.flux_x = ti.field(float, (nx + 1, ny))              # face fluxes (scratch)
-            g.flux_y = ti.field(float, (nx, ny + 1))
+            with pool.batch():
+                g.flux_x = pool.field(float, (nx + 1, ny))         # face fluxes (scratch)
+                g.flux_y = pool.field(float, (nx, ny + 1))
             self.order = 2 if ph["eulerian_scheme"] == "van_leer" else 1
             self.update_forcing()
             advection.grid_begin(g, self.law, self.phys)       # the grid at t = 0
@@ -313,6 +332,8 @@ class Model:
         half-steps, and every ``solver.reorder_interval`` steps the particle arrays put
         in bin order.  Its phases are timed by ``self.timers`` (see :meth:`half_step`)."""
         timers = self.timers
+        if self._lease.released:
+            raise RuntimeError("the model was closed: its fields belong to another model now")
         if not self.ice_enabled:
             self.steps += 1
             self.time = self.steps * self.dt
@@ -438,7 +459,8 @@ class Model:
         if p is None:
             return self._check_grid(cfl_max) if self.ice_enabled else None
         if not hasattr(self, "_worst"):
-            self._worst = ti.field(ti.i32, 3)
+            with pool.active(self._lease):
+                self._worst = pool.field(ti.i32, 3)
         _worst_particle(self.grid, p, self.dt, self._worst)
         milli, k, bad = (int(v) for v in self._worst.to_numpy())
         cfl = milli / 1000.0

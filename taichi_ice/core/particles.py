@@ -16,6 +16,8 @@ import math
 import numpy as np
 import taichi as ti
 
+from . import pool
+
 FLOATS_PER_PARTICLE = 15
 INTS_PER_PARTICLE = 4
 
@@ -26,7 +28,7 @@ def bytes_per_particle(fp: str) -> int:
 
 
 @ti.data_oriented
-class Particles:
+class Particles(pool.Keyed):
     """Particle state for ``n`` particles; cell lists on ``bins = (nbx, nby)`` bins of
     ``bin_size = (dx, dy)`` metres."""
 
@@ -42,27 +44,28 @@ class Particles:
         self.nbx, self.nby = int(bins[0]), int(bins[1])
         self.bin_dx, self.bin_dy = float(bin_size[0]), float(bin_size[1])
         nbins = self.nbx * self.nby
-        shape = (self.n,)
-        self.x, self.y, self.u, self.v = (ti.field(float, shape) for _ in range(4))
-        self.mass = ti.field(float, shape)                  # kg
-        self.ice_thickness = ti.field(float, shape)         # h_i (m)
-        self.concentration = ti.field(float, shape)         # N (1)
-        self.smoothing_length = ti.field(float, shape)      # l (m), Eq. 18
-        self.smoothing_length0 = ti.field(float, shape)     # l0 (m)
-        self.density = ti.field(float, shape)               # M (kg/m2), Eq. 17
-        self.density0 = ti.field(float, shape)              # M at t = 0
-        self.cell = ti.field(ti.i32, shape)
-        self.slot = ti.field(ti.i32, shape)
-        self.order = ti.field(ti.i32, shape)
-        self.ident = ti.field(ti.i32, shape)
-        self.sorted_x, self.sorted_y, self.sorted_mass = (ti.field(float, shape) for _ in range(3))
-        self.scratch = ti.field(float, shape)               # reorder buffer
-        self.cell_count = ti.field(ti.i32, nbins)
-        self.cell_start = ti.field(ti.i32, nbins + 1)
-        # two-level prefix sum over the bins: chunks of ~sqrt(nbins) bins
-        self.chunk = max(1, int(math.ceil(math.sqrt(nbins))))
-        self.nchunks = (nbins + self.chunk - 1) // self.chunk
-        self.chunk_total = ti.field(ti.i32, self.nchunks + 1)
+        with pool.batch():             # zeroed together (reused fields too)
+            shape = (self.n,)
+            self.x, self.y, self.u, self.v = (pool.field(float, shape) for _ in range(4))
+            self.mass = pool.field(float, shape)                  # kg
+            self.ice_thickness = pool.field(float, shape)         # h_i (m)
+            self.concentration = pool.field(float, shape)         # N (1)
+            self.smoothing_length = pool.field(float, shape)      # l (m), Eq. 18
+            self.smoothing_length0 = pool.field(float, shape)     # l0 (m)
+            self.density = pool.field(float, shape)               # M (kg/m2), Eq. 17
+            self.density0 = pool.field(float, shape)              # M at t = 0
+            self.cell = pool.field(ti.i32, shape)
+            self.slot = pool.field(ti.i32, shape)
+            self.order = pool.field(ti.i32, shape)
+            self.ident = pool.field(ti.i32, shape)
+            self.sorted_x, self.sorted_y, self.sorted_mass = (pool.field(float, shape) for _ in range(3))
+            self.scratch = pool.field(float, shape)               # reorder buffer
+            self.cell_count = pool.field(ti.i32, nbins)
+            self.cell_start = pool.field(ti.i32, nbins + 1)
+            # two-level prefix sum over the bins: chunks of ~sqrt(nbins) bins
+            self.chunk = max(1, int(math.ceil(math.sqrt(nbins))))
+            self.nchunks = (nbins + self.chunk - 1) // self.chunk
+            self.chunk_total = pool.field(ti.i32, self.nchunks + 1)
         self.ident.from_numpy(np.arange(self.n, dtype=np.int32))
 
     def put(self, **values) -> None:

@@ -46,6 +46,7 @@ import numpy as np
 import taichi as ti
 
 from .. import backend
+from . import pool
 from .kernels import evp, krylov, momentum, rheology
 from .kernels.funcs import deformation
 
@@ -169,7 +170,7 @@ class RigidStart:
     def __init__(self, model):
         s = model.cfg["solver"]
         self.model, self.rule, self.floor = model, s["rigid_start"], s["residual_floor"]
-        self.counts = ti.field(ti.i32, 2)
+        self.counts = pool.field(ti.i32, 2)
 
     def rigid(self) -> bool:
         """No ice cell deforms faster than delta_min (1 launch, every checked solve)."""
@@ -261,9 +262,10 @@ class Evp:
         self.alpha, self.alpha_min = s["evp_alpha"], s["evp_alpha_min"]
         self.every = s["residual_interval"]
         g = model.grid
-        g.s11, g.s22 = ti.field(float, (g.nx, g.ny)), ti.field(float, (g.nx, g.ny))
-        g.s12 = ti.field(float, (g.nx + 1, g.ny + 1))
-        g.evp_alpha = ti.field(float, (g.nx, g.ny))
+        with pool.batch():
+            g.s11, g.s22 = pool.field(float, (g.nx, g.ny)), pool.field(float, (g.nx, g.ny))
+            g.s12 = pool.field(float, (g.nx + 1, g.ny + 1))
+            g.evp_alpha = pool.field(float, (g.nx, g.ny))
 
     def solve(self, dt: float, first: bool) -> SolveResult:
         m = self.model
@@ -336,15 +338,16 @@ class Jfnk:
         g = model.grid
         m = self.krylov
         uf, vf = (g.nx + 1, g.ny), (g.nx, g.ny + 1)
-        self.vu, self.vv = ti.field(float, (m + 1,) + uf), ti.field(float, (m + 1,) + vf)
-        self.zu, self.zv = ti.field(float, (m,) + uf), ti.field(float, (m,) + vf)
-        (self.uk, self.fu, self.wu, self.pu, self.ru, self.du) = (
-            ti.field(float, uf) for _ in range(6))
-        (self.vk, self.fv, self.wv, self.pv, self.rv, self.dv) = (
-            ti.field(float, vf) for _ in range(6))
-        self.partial = ti.field(float, (m + 2, g.nx + 1))
-        self.h = ti.field(float, m + 2)
-        self.coef = ti.field(float, m + 1)
+        with pool.batch():
+            self.vu, self.vv = pool.field(float, (m + 1,) + uf), pool.field(float, (m + 1,) + vf)
+            self.zu, self.zv = pool.field(float, (m,) + uf), pool.field(float, (m,) + vf)
+            (self.uk, self.fu, self.wu, self.pu, self.ru, self.du) = (
+                pool.field(float, uf) for _ in range(6))
+            (self.vk, self.fv, self.wv, self.pv, self.rv, self.dv) = (
+                pool.field(float, vf) for _ in range(6))
+            self.partial = pool.field(float, (m + 2, g.nx + 1))
+            self.h = pool.field(float, m + 2)
+            self.coef = pool.field(float, m + 1)
         fp = np.float32 if backend.current().get("fp") == "f32" else np.float64
         self.sqrt_eps = math.sqrt(float(np.finfo(fp).eps))
 

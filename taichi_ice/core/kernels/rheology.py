@@ -17,11 +17,12 @@ import math
 
 import taichi as ti
 
+from .. import pool
 from .funcs import deformation
 
 
 @ti.data_oriented
-class ShenStrength:
+class ShenStrength(pool.Keyed):
     """Shen, Su & Liu (2000) Mohr-Coulomb pressure, Eq. (5).
 
     ``P h = K (1 - rho_i/rho_w) rho_i g h_i (N/N_max)^j * h`` with K = tan^2(pi/4 +- phi/2);
@@ -55,7 +56,7 @@ class ShenStrength:
 
 
 @ti.data_oriented
-class HiblerStrength:
+class HiblerStrength(pool.Keyed):
     """Hibler (1979): ``P = P* h exp(-C (1 - N))``; per unit particle mass
     ``(P*/rho_i) exp(-C (1 - N))``."""
 
