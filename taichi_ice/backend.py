@@ -137,9 +137,15 @@ def _value_template_keys() -> None:
         return
     from .core.pool import Keyed
 
-    def extract_arg(arg, anno, arg_name):
+    attributes = object.__getattribute__     # past data_oriented's own __getattribute__
+    key_of = Keyed._template_key
+    missing = object()
+
+    def extract_arg(arg, anno, arg_name):    # at every launch: a dict look-up
         if isinstance(arg, Keyed) and isinstance(anno, template):
-            key = arg._template_key()
+            key = attributes(arg, "__dict__").get("_ti_ice_key", missing)
+            if key is missing:
+                key = key_of(arg)
             if key is not None:
                 return key
         return original(arg, anno, arg_name)

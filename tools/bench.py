@@ -9,6 +9,7 @@
     python tools/bench.py --particles 1e6 --compare-methods   # the momentum solvers' work
     python tools/bench.py --compare-methods --box 8000 --warm 36 --methods picard,jfnk
     python tools/bench.py --output [--configs 256x10x1,2560x10x1]   # the fields writer
+    python tools/bench.py --startup [--before ../main]   # time to the first step
 
 The basin is square, ``--per-cell`` squared particles per 1 km cell, compact 0.5 m ice
 (Shen strength) under a 10 m/s wind from 240 degrees, with Coriolis.  After ``--warm``
@@ -25,6 +26,11 @@ taichi_ice and prints the time ratios.  ``--p2g`` chooses the P2G scatter strate
 momentum solve (``Model.stage_calls(solve=False)``: the viscosities and one Picard
 iteration of line sweeps) and sets it against this machine's bandwidth and compute,
 measured in the same run (``tools/roofline.py``, which states what is counted).
+``--startup`` times a 10 x 10 case from a new process to its first step, by phase (import,
+``ti.init``, ``Model()``, the first step): cold (an empty kernel cache in a temporary
+``TI_OFFLINE_CACHE_FILE_PATH``), warm (a new process on that cache) and in-process (the
+2nd and 3rd model of the cold process), for ``--before TREE`` (another checkout of the
+package) and this one in the same run, with the targets of issue 37.
 ``--output`` times the writer of fields.nc against the record count and the grid size
 (``tools/output_bench.py``): ``--configs`` CELLSxRECORDSxZLIB_LEVEL, comma-separated.
 """
@@ -493,13 +499,14 @@ t2 = time.perf_counter()
 models = []
 for k in range(MODELS):
     cfg = load_case(CASE)
-    a = time.perf_counter()
+    a, ca = time.perf_counter(), time.process_time()
     m = Model(cfg)
     b = time.perf_counter()
     m.step()
     ti.sync()
-    c = time.perf_counter()
-    models.append({"construct": b - a, "first_step": c - b,
+    c, cc = time.perf_counter(), time.process_time()
+    models.append({"construct": b - a, "first_step": c - b, "cpu": cc - ca,
+                   "cpu_since_start": cc,
                    "u": float(abs(m.grid.u.to_numpy()).sum()),
                    "x": float(m.particles.x.to_numpy().sum())})
     del m
@@ -559,7 +566,8 @@ def startup(args) -> dict:
                          "import": r["import"] if first else None,
                          "init": r["init"] if first else None,
                          "construct": m["construct"], "first_step": m["first_step"],
-                         "to_first_step": total, "process_wall": r["wall"] if first else None,
+                         "to_first_step": total,
+                         "cpu_to_first_step": m["cpu_since_start"] if first else m["cpu"], "process_wall": r["wall"] if first else None,
                          "u": m["u"], "x": m["x"]})
     return {"case": "10 x 10 cells, 400 particles, default solver, one step",
             "targets": STARTUP_TARGETS, "rows": rows}
@@ -570,13 +578,16 @@ STARTUP_TARGETS = {"in-process 2nd": 2.0, "warm": 5.0}
 
 def _startup_table(r: dict) -> str:
     f = lambda v: "" if v is None else f"{v:.2f}"   # noqa: E731
-    lines = [f"start-up: {r['case']}; seconds", "",
+    lines = [f"start-up: {r['case']}; wall seconds by phase (CPU seconds: the process's "
+             "user + system time, less sensitive to a shared machine's load)", "",
              "| code | row | import | ti.init | Model() | first step | to first step | "
-             "process wall | target |", "|---|---|---|---|---|---|---|---|---|"]
+             "CPU s to first step | process wall | target |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for x in r["rows"]:
         target = r["targets"].get(x["row"])
         lines.append(f"| {x['code']} | {x['row']} | {f(x['import'])} | {f(x['init'])} | "
                      f"{f(x['construct'])} | {f(x['first_step'])} | {f(x['to_first_step'])} | "
+                     f"{f(x['cpu_to_first_step'])} | "
                      f"{f(x['process_wall'])} | {'' if target is None else f'<= {target:g}'} |")
     same = {}
     for x in r["rows"]:

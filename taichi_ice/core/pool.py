@@ -73,11 +73,11 @@ class Lease:
         free = _free.get(key)
         if free:
             s, f = free.pop(0)                   # the oldest: the same order every time
+            _pending.append((shape, f))          # zeroed before use (a new one is zero)
         else:
             f = ti.field(dtype, shape)
             s = _serial(f)
         self.fields.append((key, s, f))
-        _pending.append(f)
         return f
 
     def own(self, *owners) -> None:
@@ -104,7 +104,7 @@ class Lease:
         self.fields = []
 
 
-_pending: list = []                        # fields taken and not yet zeroed
+_pending: list = []                        # (shape, field): reused, not yet zeroed
 
 
 @contextlib.contextmanager
@@ -155,20 +155,23 @@ def batch():
 
 
 @ti.kernel
-def _zero(fs: ti.template()):
-    for k in ti.static(range(len(fs))):
-        for I in ti.grouped(fs[k]):
-            fs[k][I] = 0
+def _zero(groups: ti.template()):
+    for k in ti.static(range(len(groups))):          # one loop per shape
+        for I in ti.grouped(groups[k][0]):
+            for f in ti.static(groups[k]):
+                f[I] = 0
 
 
 def zero_pending() -> None:
-    """Zero the fields taken since the last call, in one launch.  New fields are zero
-    already but are zeroed too, so that the kernel is compiled (once per set of fields)
-    by the first model, not the second."""
+    """Zero the reused fields taken since the last call, in one launch (new fields are
+    zero already).  One loop per shape: the kernel is small to compile, once per set of
+    fields in a process (or from the offline cache)."""
     if _pending:
-        fs = tuple(_pending)
+        groups: dict = {}
+        for shape, f in _pending:
+            groups.setdefault(shape, []).append(f)
         _pending.clear()
-        _zero(fs)
+        _zero(tuple(tuple(g) for g in groups.values()))
 
 
 def clear() -> None:
@@ -204,7 +207,7 @@ class Keyed:
     (:func:`template_key`).  The key is kept until an attribute is set or deleted."""
 
     def _template_key(self):
-        d = self.__dict__
+        d = object.__getattribute__(self, "__dict__")
         k = d.get("_ti_ice_key", _UNKNOWN)
         if k is not _UNKNOWN:
             return k

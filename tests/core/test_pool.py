@@ -75,14 +75,14 @@ def same(a: dict, b: dict) -> None:
 
 @pytest.fixture
 def compiles(monkeypatch):
-    """Counts the kernel instances Taichi materialises (transforms and compiles or takes
-    from the offline cache)."""
-    n = [0]
+    """The names of the kernel instances Taichi materialises (transforms, and compiles or
+    takes from the offline cache), in order."""
+    n = []
     original = kernel_impl.Kernel.materialize
 
     def materialize(self, key=None, args=None, arg_features=None):
         if key is None or key not in self.compiled_kernels:
-            n[0] += 1
+            n.append(self.func.__name__)
         return original(self, key, args, arg_features)
 
     monkeypatch.setattr(kernel_impl.Kernel, "materialize", materialize)
@@ -90,35 +90,60 @@ def compiles(monkeypatch):
 
 
 def test_second_model_compiles_nothing_and_matches_a_fresh_one(cpu_arch, compiles):
-    """The same case twice in one process: the second model reuses the first one's
-    fields and compiled kernels (none materialised: the old code made ~60 again) and
+    """The same case three times in one process: the second model reuses the first
+    one's fields and compiled kernels (the old code materialised all ~50 again), only the
+    pool's kernels that zero reused fields are new; the third materialises none.  Each
     ends bit for bit where the first and a fresh model end."""
     first, s1 = run(case())
-    made = compiles[0]
+    made = len(compiles)
     assert made > 10                         # the first model compiled its kernels
     second, s2 = run(case())
-    assert compiles[0] == made               # the second: not one
-    assert s2 == s1                          # on the first one's fields
+    assert set(compiles[made:]) == {"_zero"}  # one per set of reused fields
+    made = len(compiles)
+    third, s3 = run(case())
+    assert compiles[made:] == []
+    assert s3 == s2 == s1                    # on the first one's fields
     same(second, first)
+    same(third, first)
     same(fresh(case()), first)
 
 
-@pytest.mark.parametrize("other", ["hibler", "grid", "land"])
-def test_other_compile_time_parameters_get_their_own_kernels(cpu_arch, other):
-    """After a first model (Shen, 8 x 8, no land), one that differs in a compile-time
-    constant -- the strength law, the grid size (9 x 8), a land corner -- compiles its
-    own kernels and gives what it gives in a fresh Taichi; the first case after it is
-    its own again.  Where the shapes are the same it runs on the first one's fields, so
-    the kernels told apart are those of the same fields."""
-    cfg, mask = {"hibler": (case(strength="hibler"), None), "grid": (case(nx=9), None),
-                 "land": (case(), land())}[other]
+OTHERS = {"hibler": lambda: (case(strength="hibler"), None),   # same shapes, other law
+          "land": lambda: (case(), land()),                    # same shapes, g.has_land
+          "grid": lambda: (case(nx=9), None)}                  # other shapes
+
+
+def check_others(names) -> None:
+    """After a first model (Shen, 8 x 8, no land), each of ``names`` in turn: a model
+    that differs in a compile-time constant compiles its own kernels and gives what it
+    gives in a fresh Taichi, also where it runs on the first one's fields (the same
+    shapes: the kernels told apart are those of the same fields); the first case after
+    them is its own again, and so is each of them run a second time."""
     base, s0 = run(case())
-    got, s1 = run(cfg, mask)
-    if other != "grid":
-        assert s1 == s0                      # the same fields, other constants
-    again, _ = run(case())
-    same(got, fresh(cfg, mask))
-    same(again, base)
+    got, again = {}, {}
+    for name in names:
+        got[name], s = run(*OTHERS[name]())
+        if name != "grid":
+            assert s == s0                   # the same fields, other constants
+    same(run(case())[0], base)
+    for name in names:
+        again[name] = run(*OTHERS[name]())[0]
+    for name in names:
+        ref = fresh(*OTHERS[name]())
+        same(got[name], ref)
+        same(again[name], ref)
+
+
+def test_other_compile_time_parameters_get_their_own_kernels(cpu_arch):
+    """Another strength law, a land mask (see :func:`check_others`)."""
+    check_others(["hibler", "land"])
+
+
+@pytest.mark.slow
+def test_other_grid_size_gets_its_own_kernels(cpu_arch):
+    """Another grid size between them (new fields: its own kernels by construction;
+    the pool and the zeroing checked with it)."""
+    check_others(["grid", "hibler"])
 
 
 def test_two_live_models_share_no_field(cpu_arch):
