@@ -58,7 +58,8 @@ class Particles(pool.Keyed):
             self.slot = pool.field(ti.i32, shape)
             self.order = pool.field(ti.i32, shape)
             self.ident = pool.field(ti.i32, shape)
-            self.sorted_x, self.sorted_y, self.sorted_mass = (pool.field(float, shape) for _ in range(3))
+            self.sorted_x, self.sorted_y, self.sorted_mass = (
+                pool.field(float, shape) for _ in range(3))
             self.scratch = pool.field(float, shape)               # reorder buffer
             self.cell_count = pool.field(ti.i32, nbins)
             self.cell_start = pool.field(ti.i32, nbins + 1)

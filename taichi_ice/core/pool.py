@@ -38,6 +38,7 @@ import weakref
 
 import numpy as np
 import taichi as ti
+from taichi.lang import impl
 from taichi.lang.field import Field
 
 _serials = itertools.count(1)          # every field's identity, never reused
@@ -121,9 +122,16 @@ def new_lease() -> Lease:
     """A lease for a new model.  Models dropped but not yet collected (a model is in
     reference cycles: its solver, its forcing callbacks) are collected first, so that
     their fields are free."""
+    runtime = impl.get_runtime()
+    if runtime is not _runtime[0]:           # Taichi was reset (not through backend)
+        clear()
+        _runtime[0] = runtime
     if any(not lz.released for lz in list(_leases)):
         gc.collect()
     return Lease()
+
+
+_runtime = [None]
 
 
 def field(dtype, shape):

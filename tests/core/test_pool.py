@@ -28,7 +28,7 @@ def case(nx=8, strength="shen", solver=FIXED_SOLVE_TABLE):
         "ice": {"thickness": 0.5, "concentration": 1.0},
         "wind": {"speed": 12.0, "direction": 240.0},
         "physics": {"strength": strength, "coriolis": 1.46e-4},
-        "solver": dict(solver),
+        "solver": dict(solver, deterministic=True),   # no float atomics on a GPU either
     })
 
 
@@ -89,8 +89,9 @@ def compiles(monkeypatch):
     return n
 
 
-def test_second_model_compiles_nothing_and_matches_a_fresh_one(cpu_arch, compiles):
-    """The same case three times in one process: the second model reuses the first
+def test_second_model_compiles_nothing_and_matches_a_fresh_one(arch, compiles):
+    """The same case three times in one process (each backend: the pool's zeroing kernel
+    runs on Vulkan too): the second model reuses the first
     one's fields and compiled kernels (the old code materialised all ~50 again), only the
     pool's kernels that zero reused fields are new; the third materialises none.  Each
     ends bit for bit where the first and a fresh model end."""
