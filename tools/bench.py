@@ -537,8 +537,8 @@ def _startup_child(tree: str, cache: str, models: int, threads) -> dict:
                          env=env, cwd=tempfile.gettempdir())
     wall = time.perf_counter() - t0
     if out.returncode != 0:
-        raise SystemExit(f"the start-up child of {tree} failed: "
-                         f"{out.stderr.strip().splitlines()[-1:]}")
+        raise SystemExit(f"the start-up child of {tree} failed:\n"
+                         + "\n".join(out.stderr.strip().splitlines()[-25:]))
     r = json.loads(out.stdout.strip().splitlines()[-1])
     if os.path.realpath(r["file"]) != os.path.realpath(os.path.join(tree, "taichi_ice")):
         raise SystemExit(f"the child imported {r['file']}, not {tree}'s taichi_ice")
