@@ -151,6 +151,41 @@ def _cast_before_from_numpy() -> None:
     from_numpy.__wrapped__ = original
     ScalarField.from_numpy = from_numpy
 
+def _value_template_keys() -> None:
+    """Taichi keys a data-oriented template argument by its identity (a weak reference),
+    so each new model compiled every kernel again.  Objects of the package's
+    :class:`taichi_ice.core.pool.Keyed` classes are keyed instead by their class, their
+    attributes' values and their fields' identities (``Keyed._template_key``): what a
+    kernel compiled for them reads.  Others, and Keyed objects with attributes of other
+    kinds, keep Taichi's key.  Skipped where Taichi's internals differ from 1.7's."""
+    try:
+        from taichi.lang import kernel_impl
+        template = kernel_impl.template
+    except (ImportError, AttributeError):
+        return
+    mapper = getattr(kernel_impl, "TaichiCallableTemplateMapper", None)
+    original = getattr(mapper, "extract_arg", None)
+    if original is None or getattr(original, "_memoised", False):
+        return
+    from .core.pool import Keyed
+
+    attributes = object.__getattribute__     # past data_oriented's own __getattribute__
+    key_of = Keyed._template_key
+    missing = object()
+
+    def extract_arg(arg, anno, arg_name):    # at every launch: a dict look-up
+        if isinstance(arg, Keyed) and isinstance(anno, template):
+            key = attributes(arg, "__dict__").get("_ti_ice_key", missing)
+            if key is missing:
+                key = key_of(arg)
+            if key is not None:
+                return key
+        return original(arg, anno, arg_name)
+
+    extract_arg._memoised = True
+    extract_arg.__wrapped__ = original
+    mapper.extract_arg = staticmethod(extract_arg)
+
 
 # Taichi's compile-time bookkeeping, cheaper (pure Python: no ti.init needed); at import,
 # before the package's kernels are decorated
@@ -158,6 +193,7 @@ _memoise_source_positions()
 _memoise_sources()
 _cheap_class_check()
 _cast_before_from_numpy()
+_value_template_keys()
 
 
 @contextlib.contextmanager
@@ -298,6 +334,8 @@ def reset() -> None:
     if _state:
         ti.reset()
         _state.clear()
+        from .core import pool
+        pool.clear()
 
 
 def restart() -> dict:
