@@ -366,6 +366,14 @@ def _render_options(args):
     return FigureOptions(size=(w, h), dpi=args.dpi, fmt=args.format), None
 
 
+def _not_output(path: Path, exc: Exception) -> int:
+    """The one line for a fields.nc that cannot be read as this package's (random bytes,
+    cut, another program's), whatever its reader raised."""
+    msg = " ".join(str(exc).split())[:300]
+    return _fail(f"{path}: not a taichi_ice output file ({type(exc).__name__}: {msg}); "
+                 "allowed: a run directory written by taichi-ice run")
+
+
 def _cmd_render(args) -> int:
     from ..config import tomllib
     from ..output.rundir import DirectoryLock, check_path
@@ -390,9 +398,7 @@ def _cmd_render(args) -> int:
     except ConfigError as exc:
         return _fail(str(exc))
     except (OSError, KeyError, ValueError, RuntimeError) as exc:
-        msg = " ".join(str(exc).split())[:300]
-        return _fail(f"{path}: not a taichi_ice output file ({type(exc).__name__}: {msg}); "
-                     "allowed: a run directory written by taichi-ice run")
+        return _not_output(path, exc)
     try:
         with DirectoryLock(run_dir, "render"):      # no run writing there meanwhile
             if frames:
@@ -441,9 +447,7 @@ def _render_frames(args, path: Path, opts) -> int:
     except ConfigError as exc:
         return _fail(str(exc))
     except (OSError, KeyError, ValueError, RuntimeError) as exc:
-        msg = " ".join(str(exc).split())[:300]
-        return _fail(f"{path}: not a taichi_ice output file ({type(exc).__name__}: {msg}); "
-                     "allowed: a run directory written by taichi-ice run")
+        return _not_output(path, exc)
     with ds:
         usable = [k for k, v in ds.data_vars.items() if "time" in v.dims and v.ndim == 3]
         if args.field not in usable + (["speed"] if "u" in ds and "v" in ds else []):
