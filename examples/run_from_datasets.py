@@ -43,11 +43,13 @@ def wind(hours: float) -> xr.Dataset:
 
 def ice() -> xr.Dataset:
     """Thicker ice in the west (50 cm to 20 cm), 90 % cover, in the units of a model
-    file (cm and %)."""
+    file (cm and %).  SIMIP's ``sithick`` is the thickness of the ice-covered part (its
+    cell mean is 0.9 times it); a cell-mean thickness would be ``sivol``, or any name with
+    ``cell_methods = "area: mean"`` (docs/forcing.md, initial ice by meaning)."""
     x, y = np.linspace(0.0, 40e3, 9), np.linspace(0.0, 30e3, 7)
     Y, X = np.meshgrid(y, x, indexing="ij")
-    return xr.Dataset({"sit": (("y", "x"), 50.0 - 30.0 * X / 40e3, {"units": "cm"}),
-                       "sic": (("y", "x"), np.full_like(X, 90.0), {"units": "%"})},
+    return xr.Dataset({"sithick": (("y", "x"), 50.0 - 30.0 * X / 40e3, {"units": "cm"}),
+                       "siconc": (("y", "x"), np.full_like(X, 90.0), {"units": "%"})},
                       coords={"x": ("x", x, {"units": "m"}), "y": ("y", y, {"units": "m"})})
 
 

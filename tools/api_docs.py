@@ -33,9 +33,19 @@ def build(out: Path) -> list[str]:
     import pdoc.render
     pdoc.render.configure(docformat="numpy", show_source=False,
                           footer_text="taichi_ice API reference")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        pdoc.pdoc(*MODULES, output_directory=out)
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    here = os.getcwd()
+    # pdoc takes a name that is also a folder of the working directory (the checkout's
+    # taichi_ice/ beside an installed, non-editable copy) for either, and warns: the names
+    # are looked up from the output folder, so they are the package Python imports
+    os.chdir(out)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            pdoc.pdoc(*MODULES, output_directory=out)
+    finally:
+        os.chdir(here)
     return [f"{w.category.__name__}: {w.message}" for w in caught
             if w.category is not DeprecationWarning or "taichi_ice" in str(w.filename)]
 
