@@ -137,17 +137,9 @@ def _choose_thickness(ds, path, key, meaning: str) -> tuple[str, str]:
 
 
 def _find_concentration(ds, path, key) -> str:
-    for name in ds.data_vars:
-        if ds[name].attrs.get("standard_name") == CONCENTRATION_STANDARD_NAME:
-            return str(name)
-    lower = {str(n).lower(): str(n) for n in ds.data_vars}
-    for n in CONCENTRATION_NAMES:
-        if n in lower:
-            return lower[n]
-    raise _fail(path, key, f"no ice concentration variable (variables: "
-                f"{', '.join(map(str, ds.data_vars)) or 'none'}); allowed names: "
-                f"{', '.join(CONCENTRATION_NAMES)} or standard_name "
-                f"{CONCENTRATION_STANDARD_NAME}")
+    from .ncgrid import _find_var
+    return _find_var(ds, path, key, (CONCENTRATION_NAMES, (CONCENTRATION_STANDARD_NAME,)),
+                     "ice concentration")
 
 
 def _flagged(var, values: np.ndarray) -> np.ndarray:
