@@ -146,22 +146,16 @@ def graticule(ax, cfg: dict, extent: tuple | None = None):
                                   & (Y < y1 - m))
     margin = 0.05 * max(x1 - x0, y1 - y0)      # labels this far inside the frame
     lon = np.linspace(-180.0, 180.0, 721)
-    for lat in np.arange(40.0, 90.0, LAT_STEP):
-        X, Y = (np.asarray(a) / 1000.0 for a in project(lon, np.full_like(lon, lat)))
-        if not inside(X, Y).any():
-            continue
-        (ln,) = ax.plot(X, Y, color="0.35", lw=0.5, ls=":", zorder=5)
-        ln.set_gid("graticule")
-        lines.append(ln)
-        k = np.flatnonzero(inside(X, Y, margin))
-        if not k.size:
-            continue
-        k = k[np.argmin(np.abs(lon[k] - 135.0))]          # labels along 135 E
-        ax.text(X[k], Y[k], _degrees(lat, "N", "S"), fontsize=7, color="0.25",
-                ha="center", va="center", zorder=6, clip_on=True)
     lat = np.linspace(40.0, 90.0, 201)
-    for lo in np.arange(-180.0, 180.0, LON_STEP):
-        X, Y = (np.asarray(a) / 1000.0 for a in project(np.full_like(lat, lo), lat))
+    # (the line's longitudes and latitudes, the coordinate along it where its label goes,
+    # that coordinate's place, the label): parallels labelled along 135 E, meridians at 62 N
+    parallels = [(lon, np.full_like(lon, p), lon, 135.0, _degrees(p, "N", "S"))
+                 for p in np.arange(40.0, 90.0, LAT_STEP)]
+    meridians = [(np.full_like(lat, m), lat, lat, 62.0,
+                  _degrees(m, "E", "W") if abs(m) != 180 else "180\N{DEGREE SIGN}")
+                 for m in np.arange(-180.0, 180.0, LON_STEP)]
+    for lons, lats, along, at, label in parallels + meridians:
+        X, Y = (np.asarray(a) / 1000.0 for a in project(lons, lats))
         if not inside(X, Y).any():
             continue
         (ln,) = ax.plot(X, Y, color="0.35", lw=0.5, ls=":", zorder=5)
@@ -170,9 +164,9 @@ def graticule(ax, cfg: dict, extent: tuple | None = None):
         k = np.flatnonzero(inside(X, Y, margin))
         if not k.size:
             continue
-        k = k[np.argmin(np.abs(lat[k] - 62.0))]
-        ax.text(X[k], Y[k], _degrees(lo, "E", "W") if abs(lo) != 180 else "180\N{DEGREE SIGN}",
-                fontsize=7, color="0.25", ha="center", va="center", zorder=6, clip_on=True)
+        k = k[np.argmin(np.abs(along[k] - at))]
+        ax.text(X[k], Y[k], label, fontsize=7, color="0.25", ha="center", va="center",
+                zorder=6, clip_on=True)
     return lines
 
 
